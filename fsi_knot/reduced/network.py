@@ -1,0 +1,239 @@
+"""The reduced knot network (paper §3.2-3.4): ``dp = Q [sum of 2 Rs + sum of R_j(dp_m)]``.
+
+Each channel contributes two half-channels ``Rs = R0 + Rc``. A unit's junction throttles the
+channel that comes *second* in flow order (it is at lower pressure: the compressed channel);
+its transmural pressure is ``Q`` times the resistance of the path from the expanding channel's
+window to the compressed channel's window: ``Rs`` of each of those two channels, ``2 Rs`` of
+every channel in between and the junction resistance of every compressed channel in between.
+A junction only depends on junctions whose compressed channel lies earlier, so for a given Q
+everything is explicit when junctions are processed in flow order of their compressed channel
+(the paper's "first even number" rule). ``dp(Q)`` is strictly increasing, so ``Q(dp)`` is found
+by bisection, vectorised over pressures. Negative dp reverses the flow: the order reverses and
+the roles of the two channels of every unit swap (matters for non-identical units, e.g. [AB]).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from ..params import Device, Fluid, Reduced
+from .knots import Knot
+from .laws import half_channel_resistance, junction_base_resistance, junction_factor
+
+
+@dataclass(frozen=True)
+class _Junction:
+    unit: int
+    first: int        # flow position of the expanding channel
+    second: int       # flow position of the compressed channel
+    R1: float         # undeformed junction resistance (Pa s/m^3)
+    dp_I: float       # inflation pressure of the junction (Pa)
+    shape: str        # section shape of the compressed channel
+
+
+@dataclass(frozen=True)
+class _Oriented:
+    """The network for one flow direction (positions in flow order)."""
+
+    Rs: np.ndarray                  # half-channel resistance per flow position
+    junctions: tuple[_Junction, ...]  # sorted by `second`
+
+    @property
+    def R_linear(self) -> float:
+        return float(2.0 * self.Rs.sum() + sum(j.R1 for j in self.junctions))
+
+
+class KnotNetwork:
+    """Reduced-model flow through a knot.
+
+    Parameters
+    ----------
+    knot : Knot or str
+        The sequence, e.g. ``"[1342]"`` or ``"[AB]"``.
+    device : Device or sequence of Device
+        One device for identical units, or one per unit (non-identical knots).
+    fluid : Fluid
+    reduced : Reduced
+        ``dp_I`` (Pa) and ``L_eff`` (m).
+    series_resistance : float
+        Extra rigid resistance downstream of the knot (Pa s/m^3), e.g. an application device.
+    """
+
+    def __init__(self, knot: Knot | str, device: Device | Sequence[Device], fluid: Fluid,
+                 reduced: Reduced, series_resistance: float = 0.0):
+        self.knot = Knot.parse(knot) if isinstance(knot, str) else knot
+        n = self.knot.n_units
+        devices = [device] * n if isinstance(device, Device) else list(device)
+        if len(devices) != n:
+            raise InputError(f"knot {self.knot}: has {n} unit(s) but {len(devices)} device(s) were given")
+        if series_resistance < 0:
+            raise InputError(f"series_resistance = {series_resistance:g}: must be >= 0 Pa s/m^3")
+        self.devices = devices
+        self.fluid, self.reduced = fluid, reduced
+        self.series_resistance = float(series_resistance)
+        self._dir = {+1: self._orient(self.knot.order), -1: self._orient(self.knot.order[::-1])}
+
+    def _orient(self, order) -> _Oriented:
+        Rs = np.array([half_channel_resistance(self.devices[u].channel(side), self.devices[u].tube, self.fluid)
+                       for u, side in order])
+        pos: dict[int, list[int]] = {}
+        for i, (u, _) in enumerate(order):
+            pos.setdefault(u, []).append(i)
+        junctions = []
+        for u, (a, b) in pos.items():
+            comp = self.devices[u].channel(order[b][1])
+            junctions.append(_Junction(u, a, b, junction_base_resistance(comp, self.fluid, self.reduced.L_eff),
+                                       self.reduced.dp_I, comp.shape))
+        return _Oriented(Rs, tuple(sorted(junctions, key=lambda j: j.second)))
+
+    # ---- core evaluation ----------------------------------------------------------------------
+    def _evaluate(self, Q: np.ndarray, direction: int):
+        """For flows Q >= 0 in ``direction``: (dp, dp_m per junction, R_j per junction)."""
+        net = self._dir[direction]
+        Q = np.asarray(Q, dtype=float)
+        Rj, dpm = {}, {}
+        for j in net.junctions:
+            path = net.Rs[j.first] + net.Rs[j.second] + 2.0 * net.Rs[j.first + 1:j.second].sum()
+            inner = sum((Rj[k.unit] for k in net.junctions if j.first < k.second < j.second), 0.0)
+            with np.errstate(invalid="ignore"):
+                dpm[j.unit] = Q * (path + inner)
+                dpm[j.unit] = np.where(Q > 0, dpm[j.unit], 0.0)
+            Rj[j.unit] = j.R1 * junction_factor(j.shape, dpm[j.unit] / j.dp_I)
+        total = 2.0 * net.Rs.sum() + sum(Rj.values()) + self.series_resistance
+        with np.errstate(invalid="ignore"):
+            dp = np.where(Q > 0, Q * total, 0.0)
+        return dp, dpm, Rj
+
+    def dp(self, Q):
+        """Applied pressure (Pa) needed for flow ``Q`` (m^3/s), either sign; inf beyond the limit."""
+        Q = np.asarray(Q, dtype=float)
+        out = np.zeros_like(Q)
+        for d in (+1, -1):
+            m = (np.sign(Q) == d)
+            if np.any(m):
+                out[m] = d * self._evaluate(np.abs(Q[m]), d)[0]
+        return out if out.ndim else float(out)
+
+    def Q(self, dp, rtol: float = 1e-14):
+        """Flow (m^3/s) at applied pressure ``dp`` (Pa), vectorised, either sign."""
+        dp = np.asarray(dp, dtype=float)
+        if not np.all(np.isfinite(dp)):
+            raise InputError("dp: pressures must be finite")
+        out = np.zeros_like(dp)
+        for d in (+1, -1):
+            m = (np.sign(dp) == d)
+            if np.any(m):
+                out[m] = d * self._invert(np.abs(dp[m]), d, rtol)
+        return out if out.ndim else float(out)
+
+    def _invert(self, target: np.ndarray, direction: int, rtol: float) -> np.ndarray:
+        R_lin = self.R_linear(direction)
+        lo = np.zeros_like(target)
+        hi = np.minimum(target / R_lin, self.Q_limit(direction))   # dp(Q) >= Q R_lin
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            below = self._evaluate(mid, direction)[0] < target
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+            if np.all(hi - lo <= rtol * hi):
+                break
+        return 0.5 * (lo + hi)
+
+    # ---- derived quantities -------------------------------------------------------------------
+    def R_linear(self, direction: int = +1) -> float:
+        """Total undeformed resistance (Pa s/m^3): the low-pressure slope is 1/R_linear."""
+        return self._dir[direction].R_linear + self.series_resistance
+
+    def Q_limit(self, direction: int = +1) -> float:
+        """Limiting flow (m^3/s): the flow at which the first conforming junction closes (inf if none).
+
+        For a single conforming junction [12] this is ``dp_I / (2 Rs)``; nested knots give the
+        paper's reduced ``Q'_max``.
+        """
+        net = self._dir[direction]
+        bounds = [j.dp_I / (net.Rs[j.first] + net.Rs[j.second]) for j in net.junctions if j.shape == "conforming"]
+        if not bounds:
+            return float("inf")
+        lo, hi = 0.0, min(bounds)
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if np.isfinite(self._evaluate(np.array([mid]), direction)[0][0]):
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo <= 1e-16 * hi:
+                break
+        return lo
+
+    def transmural(self, Q) -> np.ndarray:
+        """Transmural pressure dp_m (Pa) of each unit's junction, shape (n_units, len(Q))."""
+        Q = np.atleast_1d(np.asarray(Q, dtype=float))
+        out = np.zeros((self.knot.n_units, Q.size))
+        for d in (+1, -1):
+            m = np.sign(Q) == d
+            if np.any(m):
+                _, dpm, _ = self._evaluate(np.abs(Q[m]), d)
+                for u, v in dpm.items():
+                    out[u, m] = v
+        return out
+
+    def junction_resistances(self, Q) -> np.ndarray:
+        """Junction resistance R_j (Pa s/m^3) of each unit, shape (n_units, len(Q))."""
+        Q = np.atleast_1d(np.asarray(Q, dtype=float))
+        out = np.zeros((self.knot.n_units, Q.size))
+        for d in (+1, -1):
+            m = np.sign(Q) == d
+            if np.any(m):
+                _, _, Rj = self._evaluate(np.abs(Q[m]), d)
+                for u, v in Rj.items():
+                    out[u, m] = v
+        out[:, Q == 0] = [[j.R1] for j in sorted(self._dir[+1].junctions, key=lambda j: j.unit)]
+        return out
+
+    def actuation_pressure(self, dp_max: float) -> float:
+        """Paper §4: the low-pressure line ``Q = dp / R_linear`` meets the flow at ``dp_max`` (Pa)."""
+        d = 1 if dp_max >= 0 else -1
+        return float(self.Q(dp_max)) * self.R_linear(d)
+
+
+@dataclass(frozen=True)
+class ReducedCurve:
+    """A reduced-model Q(dp) curve and its summary numbers (SI)."""
+
+    knot: str
+    category: str
+    dp: np.ndarray
+    Q: np.ndarray
+    Q_limit: float
+    Q_at_dp_max: float
+    dp_max: float
+    dp_actuation: float
+    R_linear: float
+
+    def as_dict(self) -> dict:
+        return {"knot": self.knot, "category": self.category, "dp": self.dp, "Q": self.Q,
+                "Q_limit": self.Q_limit, "Q_at_dp_max": self.Q_at_dp_max, "dp_max": self.dp_max,
+                "dp_actuation": self.dp_actuation, "R_linear": self.R_linear}
+
+
+def reduced_curve(knot: Knot | str, device, fluid: Fluid, reduced: Reduced, dp, dp_max: float | None = None,
+                  symmetric: bool | None = None) -> ReducedCurve:
+    """Solve the reduced model at pressures ``dp`` (Pa) and summarise (limit, actuation pressure).
+
+    ``dp_max`` (default: the largest |dp|) is where the paper reads Q_max and the actuation pressure.
+    """
+    net = KnotNetwork(knot, device, fluid, reduced)
+    dp = np.atleast_1d(np.asarray(dp, dtype=float))
+    if dp_max is None:
+        dp_max = float(dp[np.argmax(np.abs(dp))]) if dp.size else 0.0
+    if symmetric is None:
+        symmetric = all(d.symmetric for d in net.devices)
+    d = 1 if dp_max >= 0 else -1
+    label = net.knot.canonical(symmetric) if not net.knot.letters else net.knot
+    return ReducedCurve(knot=str(label), category=net.knot.category, dp=dp, Q=net.Q(dp),
+                        Q_limit=d * net.Q_limit(d), Q_at_dp_max=float(net.Q(dp_max)), dp_max=dp_max,
+                        dp_actuation=net.actuation_pressure(dp_max) if dp_max != 0 else 0.0,
+                        R_linear=net.R_linear(d))

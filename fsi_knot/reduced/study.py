@@ -1,0 +1,38 @@
+"""Reduced-model study of the paper's Table 1 knots: curves to HDF5, a Fig. 6-style plot, a table."""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from .. import store
+from ..scene import Scene, scene_to_toml
+from .knots import TABLE1, Knot
+from .network import KnotNetwork, ReducedCurve, reduced_curve
+
+log = logging.getLogger(__name__)
+
+
+def table1_curves(scene: Scene, knots=tuple(TABLE1)) -> list[tuple[ReducedCurve, KnotNetwork]]:
+    """Reduced curves of ``knots`` for the scene's device, over the scene's pressure sweep."""
+    out = []
+    for k in knots:
+        net = KnotNetwork(k, scene.device, scene.fluid, scene.reduced)
+        out.append((reduced_curve(net.knot, scene.device, scene.fluid, scene.reduced, scene.pressure.dp,
+                                  dp_max=scene.pressure.dp_max), net))
+    return out
+
+
+def run_reduced_study(scene: Scene, out: str | Path, force: bool = False, knots=tuple(TABLE1)):
+    """Write every knot's reduced curve under ``/runs/<scene>/<knot>/reduced`` of ``out``."""
+    results = table1_curves(scene, knots)
+    with store.open_store(out, force=force) as f:
+        f.attrs["study"] = "reduced Table 1 knots"
+        for curve, net in results:
+            g = f.require_group(f"runs/{scene.name}/{store.knot_key(curve.knot)}/reduced")
+            store.set_attrs(g, {"scene": scene.source or scene_to_toml(scene), "scene_name": scene.name,
+                                "level": -1, "status": "done"})
+            store.write_reduced_curve(g, curve, net)
+            log.info("wrote %s", g.name)
+    return [c for c, _ in results]
