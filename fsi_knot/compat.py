@@ -6,6 +6,8 @@ Importing it on a machine without the FEniCSx stack raises one clear `MissingDep
 """
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from .errors import missing
@@ -25,6 +27,14 @@ except ImportError as exc:  # pragma: no cover - exercised only on machines with
     raise missing("dolfinx/petsc4py (the FEniCSx stack)", exc) from exc
 
 DOLFINX_VERSION = dolfinx.__version__
+
+
+def _quiet_jit(record: logging.LogRecord) -> bool:
+    """ffcx 0.5 compiles forms with cffi ``verbose=True``: drop its INFO lines on the root logger."""
+    return not (record.name == "root" and record.levelno <= logging.INFO)
+
+
+logging.getLogger().addFilter(_quiet_jit)
 
 __all__ = ["dolfinx", "ufl", "MPI", "PETSc", "gmshio", "DOLFINX_VERSION", "function_space",
            "vector_space", "mixed_space", "model_to_mesh", "create_submesh", "meshtags",
@@ -108,3 +118,68 @@ def versions() -> dict[str, str]:
     return {"dolfinx": DOLFINX_VERSION,
             "petsc": ".".join(str(v) for v in PETSc.Sys.getVersion()),
             "mpi": MPI.Get_library_version().replace("\x00", "").splitlines()[0].strip()}
+
+
+def mesh_from_arrays(comm, points, cells, cell_values=None, facets=None, facet_values=None):
+    """P1 simplex mesh with cell and facet MeshTags from plain arrays (as gmshio does in 0.5.2).
+
+    ``points`` (n, gdim) and ``cells`` (m, tdim + 1) / ``facets`` (k, tdim), indices into
+    ``points``. On a communicator of several ranks, the data may sit on one rank (the others pass
+    empty arrays with the right number of columns); on COMM_SELF each rank passes its own copy.
+    Missing values give all-zero cell tags / empty facet tags. Returns (mesh, cell_tags, facet_tags).
+    """
+    from dolfinx import cpp as _cpp
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    gdim, tdim = points.shape[1], cells.shape[1] - 1
+    cell = ufl.Cell({1: "interval", 2: "triangle", 3: "tetrahedron"}[tdim], geometric_dimension=gdim)
+    mesh = dolfinx.mesh.create_mesh(comm, cells, points, ufl.Mesh(ufl.VectorElement("Lagrange", cell, 1)))
+
+    def tags(dim, entities, values):
+        entities = np.ascontiguousarray(entities, dtype=np.int64).reshape(-1, dim + 1)
+        values = np.ascontiguousarray(values, dtype=np.int32)
+        local, vals = _cpp.io.distribute_entity_data(mesh._mesh if hasattr(mesh, "_mesh") else mesh,
+                                                     dim, entities, values)
+        mesh.topology.create_connectivity(dim, 0)
+        mesh.topology.create_connectivity(dim, tdim)
+        adj = _cpp.graph.AdjacencyList_int32(local)
+        return dolfinx.mesh.meshtags_from_entities(mesh, dim, adj, vals.astype(np.int32))
+
+    ct = tags(tdim, cells, np.zeros(len(cells), np.int32) if cell_values is None else cell_values)
+    if facets is None:
+        ft = meshtags(mesh, tdim - 1, np.empty(0, np.int32), np.empty(0, np.int32))
+    else:
+        ft = tags(tdim - 1, facets, facet_values)
+    return mesh, ct, ft
+
+
+def eval_at_points_nearest(u, points: np.ndarray, rel_tol: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
+    """Like `eval_at_points`, but robust for points on or next to cell facets.
+
+    dolfinx 0.5.2's ``compute_colliding_cells`` uses an absolute distance tolerance, so on
+    millimetre-sized meshes it can miss points lying within ~1e-8 m of a facet (its GJK distance
+    has errors of ~1e-5 of the cell size there). Missed points are
+    assigned here to the nearest bounding-box candidate cell if their distance to it is below
+    ``rel_tol`` times that cell's size (u is then evaluated, possibly a hair outside the cell).
+    """
+    out, found = eval_at_points(u, points)
+    missing = np.flatnonzero(~found)
+    if not len(missing):
+        return out, found
+    mesh = u.function_space.mesh
+    tdim = mesh.topology.dim
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    tree = dolfinx.geometry.BoundingBoxTree(mesh, tdim)
+    candidates = dolfinx.geometry.compute_collisions(tree, points[missing])
+    for k, i in enumerate(missing):
+        cells = candidates.links(k)
+        if not len(cells):
+            continue
+        d2 = dolfinx.geometry.squared_distance(mesh, tdim, cells, np.repeat(points[i:i + 1], len(cells), axis=0))
+        j = int(np.argmin(d2))
+        xc = mesh.geometry.x[mesh.geometry.dofmap.links(cells[j])]
+        size = float(np.max(np.ptp(xc, axis=0)))
+        if d2[j] <= (rel_tol * size) ** 2:
+            out[i] = np.asarray(u.eval(points[i:i + 1], np.array([cells[j]], dtype=np.int32))).ravel()
+            found[i] = True
+    return out, found
