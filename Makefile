@@ -5,7 +5,8 @@ PY := $(VENV)/bin/python
 FSI := $(VENV)/bin/fsi-knot
 RESULTS ?= results
 APT_PKGS := python3-dolfinx python3-gmsh python3-petsc4py python3-mpi4py python3-h5py \
-            python3-pytest python3-scipy python3-matplotlib python3-tqdm python3-venv hdf5-tools
+            python3-pytest python3-scipy python3-matplotlib python3-tqdm python3-venv hdf5-tools \
+            libopenblas0-pthread
 # Open MPI refuses to run as root without these; harmless otherwise.
 export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1

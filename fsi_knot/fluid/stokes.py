@@ -1,0 +1,245 @@
+"""3D Stokes in one channel's meshed part, for a unit pressure drop (the channel is linear).
+
+For a fixed geometry a channel is fully described by its resistance ``R = 1/Q(Δp = 1 Pa)`` and
+its unit fields ``(û, p̂)``; the network scales them: ``p = p_out + Δp p̂``, ``u = Δp û``.
+The geometry moves with the membrane (`set_displacement`); each solve reassembles on the current
+coordinates. Linear solvers:
+
+``mumps``      direct LU every time the geometry changed.
+``reuse``      (default) LU of an earlier geometry as preconditioner for GMRES on the current
+               operator; refactorised when GMRES needs more than ``refactor_after`` iterations.
+               A coupled point then costs about one factorisation plus cheap solves.
+``iterative``  FGMRES with a Schur-complement fieldsplit and AMG (large levels; see ITERATIVE_OPTIONS).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..compat import MPI, PETSc, dolfinx, mixed_space, ufl
+from ..errors import InputError
+from . import forms
+
+SOLVERS = ("reuse", "mumps", "iterative")
+
+# Default PETSc options of the `iterative` solver (prefix -stokes_): Schur-complement fieldsplit,
+# GAMG on the velocity block, and S ~ B diag(A)^-1 B^T ("selfp", which follows the thin-gap
+# anisotropy; the pressure mass matrix stalls in thin channels) with BoomerAMG. Measured on a
+# 48k-dof duct: 45 FGMRES iterations; hypre on the velocity block took 35 iterations but 3x longer.
+ITERATIVE_OPTIONS = {
+    "ksp_type": "fgmres", "ksp_gmres_restart": "200",
+    "pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "upper",
+    "pc_fieldsplit_schur_precondition": "selfp",
+    "fieldsplit_u_ksp_type": "preonly", "fieldsplit_u_pc_type": "gamg",
+    "fieldsplit_p_ksp_type": "preonly", "fieldsplit_p_pc_type": "hypre",
+    "fieldsplit_p_pc_hypre_type": "boomeramg",
+}
+
+
+@dataclass(frozen=True)
+class StokesOptions:
+    solver: str = "reuse"
+    rtol: float = 1e-10          # relative residual of the Krylov solvers
+    max_it: int = 1000
+    refactor_after: int = 25     # `reuse`: refactorise when GMRES needed more iterations than this
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise InputError(f"stokes.solver = {self.solver!r}: must be one of {', '.join(map(repr, SOLVERS))}")
+
+
+@dataclass(frozen=True)
+class UnitFlow:
+    """Result of a unit-pressure-drop solve (SI; per 1 Pa of pressure drop)."""
+
+    Q_in: float         # flux into the inlet (m^3/s)
+    Q_out: float        # flux out of the outlet (m^3/s)
+    energy: float       # ∫ eta ∇u:∇u (W) = Q for a unit drop
+    dissipation: float  # ∫ 2 eta eps:eps (W)
+    iterations: int     # Krylov iterations (0 for a fresh direct solve)
+    factorized: bool    # whether a new factorisation was computed
+    time: float         # wall time (s)
+
+    @property
+    def R(self) -> float:
+        """Resistance (Pa s/m^3)."""
+        return 1.0 / self.Q_out
+
+
+class ChannelStokes:
+    """Taylor-Hood Stokes on ``mesh`` with pressure ports ``inlet``/``outlet`` and no-slip ``walls``.
+
+    Parameters
+    ----------
+    mesh : dolfinx Mesh (3D, P1 geometry)
+    facet_tags : MeshTags of the boundary facets
+    inlet, outlet : int
+        Facet tags of the ports (unit pressure at the inlet, zero at the outlet).
+    walls : sequence of int
+        Facet tags with no-slip (channel walls and the membrane window).
+    viscosity : float
+        Dynamic viscosity (Pa s).
+    """
+
+    def __init__(self, mesh, facet_tags, inlet: int, outlet: int, walls, viscosity: float,
+                 options: StokesOptions | None = None):
+        self.mesh, self.opt, self.viscosity = mesh, options or StokesOptions(), viscosity
+        self.comm = mesh.comm
+        self.W = mixed_space(mesh, ("Lagrange", 2, mesh.geometry.dim), ("Lagrange", 1, None))
+        V, _ = self.W.sub(0).collapse()
+        fdim = mesh.topology.dim - 1
+        wall_facets = np.concatenate([facet_tags.find(t) for t in walls]).astype(np.int32)
+        dofs = dolfinx.fem.locate_dofs_topological((self.W.sub(0), V), fdim, wall_facets)
+        zero = dolfinx.fem.Function(V)
+        self.bcs = [dolfinx.fem.dirichletbc(zero, dofs, self.W.sub(0))]
+        ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags)
+        self.w = dolfinx.fem.Function(self.W)
+        u, p = ufl.split(self.w)
+        self.u_expr, self.p_expr = u, p
+        self._a = dolfinx.fem.form(forms.stokes_bilinear(self.W, viscosity))
+        self._L = dolfinx.fem.form(forms.port_load(self.W, ds(inlet)))
+        self._q_in = dolfinx.fem.form(-forms.flux(u, ds(inlet)))
+        self._q_out = dolfinx.fem.form(forms.flux(u, ds(outlet)))
+        self._energy = dolfinx.fem.form(forms.energy_form(u, viscosity))
+        self._diss = dolfinx.fem.form(forms.dissipation_form(u, viscosity))
+        self.A = dolfinx.fem.petsc.create_matrix(self._a)
+        self.b = dolfinx.fem.petsc.create_vector(self._L)
+        self._P = None            # frozen preconditioner matrix (`reuse`, `iterative`)
+        self._ksp = None
+        self.x_ref = mesh.geometry.x.copy()
+        self._dirty = True        # geometry changed since the last solve
+        self.n_factorizations = 0
+
+    # ---- geometry ---------------------------------------------------------------------------------
+    @property
+    def num_dofs(self) -> int:
+        im = self.W.dofmap.index_map
+        return im.size_global * self.W.dofmap.index_map_bs
+
+    def set_displacement(self, dy: np.ndarray) -> None:
+        """Move the geometry nodes vertically: ``y = y_ref + dy`` (dy per local geometry node, m)."""
+        self.mesh.geometry.x[:, 1] = self.x_ref[:, 1] + dy
+        self._dirty = True
+
+    def min_jacobian_ratio(self) -> float:
+        """min over cells of det J(current) / det J(reference) (global; <= 0 means an inverted cell)."""
+        dm = self.mesh.geometry.dofmap.array.reshape(-1, 4)
+        ncells = self.mesh.topology.index_map(self.mesh.topology.dim).size_local
+        dm = dm[:ncells]
+
+        def dets(x):
+            a, b, c, d = (x[dm[:, i]] for i in range(4))
+            return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a)
+
+        local = float(np.min(dets(self.mesh.geometry.x) / dets(self.x_ref))) if ncells else np.inf
+        return self.comm.allreduce(local, op=MPI.MIN)
+
+    # ---- solve --------------------------------------------------------------------------------------
+    def _assemble(self):
+        self.A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self.A, self._a, bcs=self.bcs)
+        self.A.assemble()
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(self.b, self._L)
+        dolfinx.fem.petsc.apply_lifting(self.b, [self._a], bcs=[self.bcs])
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        dolfinx.fem.petsc.set_bc(self.b, self.bcs)
+
+    def _new_ksp(self, P, kind: str):
+        ksp = PETSc.KSP().create(self.comm)
+        ksp.setOptionsPrefix("stokes_")     # PETSc options -stokes_... tune any of these
+        ksp.setOperators(self.A, P)
+        pc = ksp.getPC()
+        if kind in ("lu", "reuse"):
+            pc.setType("lu")
+            pc.setFactorSolverType("mumps")
+        if kind == "lu":
+            ksp.setType("preonly")
+        elif kind == "reuse":
+            ksp.setType("gmres")
+            ksp.setGMRESRestart(100)
+            ksp.setTolerances(rtol=self.opt.rtol, atol=0.0, max_it=self.opt.refactor_after)
+        else:
+            # fieldsplit by (u, p); solver choices come from ITERATIVE_OPTIONS, overridable with
+            # PETSc options -stokes_...
+            ksp.setTolerances(rtol=self.opt.rtol, atol=0.0, max_it=self.opt.max_it)
+            pc.setType("fieldsplit")
+            im = self.W.dofmap.index_map
+            off = im.local_range[0] * self.W.dofmap.index_map_bs
+            nown = im.size_local * self.W.dofmap.index_map_bs
+            splits = []
+            for name, sub in (("u", 0), ("p", 1)):
+                dofs = np.asarray(self.W.sub(sub).collapse()[1], dtype=np.int32)
+                splits.append((name, PETSc.IS().createGeneral(np.sort(dofs[dofs < nown]) + off, comm=self.comm)))
+            pc.setFieldSplitIS(*splits)
+            opts = PETSc.Options()
+            for k, v in ITERATIVE_OPTIONS.items():
+                if not opts.hasName("stokes_" + k):
+                    opts["stokes_" + k] = v
+        ksp.setOptionsPrefix("stokes_")     # PETSc options -stokes_ksp_... tune any of these
+        ksp.setFromOptions()
+        return ksp
+
+    def _refactor(self) -> None:
+        """`reuse`: freeze the current operator as the preconditioner and factorise it."""
+        pc = self._ksp.getPC()
+        self.A.copy(self._P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        pc.setReusePreconditioner(False)
+        self._ksp.setOperators(self.A, self._P)
+        self._ksp.setUp()
+        pc.setReusePreconditioner(True)
+        self.n_factorizations += 1
+
+    def solve(self) -> UnitFlow:
+        """Unit-pressure-drop solve on the current geometry."""
+        t0 = time.perf_counter()
+        changed = self._dirty
+        self._assemble()
+        x = self.w.vector
+        iterations, factorized = 0, False
+        if self.opt.solver == "mumps":
+            if self._ksp is None:
+                self._ksp = self._new_ksp(self.A, "lu")
+            factorized = changed or self.n_factorizations == 0
+            self.n_factorizations += int(factorized)
+            self._ksp.solve(self.b, x)       # PETSc refactorises when A's values changed
+        elif self.opt.solver == "reuse":
+            if self._ksp is None:
+                self._P = self.A.copy()
+                self._ksp = self._new_ksp(self._P, "reuse")
+                self._refactor()
+                factorized = True
+            self._ksp.solve(self.b, x)
+            iterations = self._ksp.getIterationNumber()
+            if self._ksp.getConvergedReason() <= 0:
+                self._refactor()
+                factorized = True
+                self._ksp.solve(self.b, x)
+                iterations += self._ksp.getIterationNumber()
+        else:
+            if self._ksp is None:     # Schur fieldsplit works on the operator itself
+                self._ksp = self._new_ksp(self.A, "iterative")
+            self._ksp.solve(self.b, x)
+            iterations = self._ksp.getIterationNumber()
+            if self._ksp.getConvergedReason() <= 0:
+                raise RuntimeError(f"Stokes iterative solver did not converge (reason {self._ksp.getConvergedReason()})")
+        if self.opt.solver != "mumps" and self._ksp.getConvergedReason() <= 0:
+            raise RuntimeError(f"Stokes solver failed (reason {self._ksp.getConvergedReason()})")
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        self._dirty = False
+        red = lambda f: self.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM)
+        return UnitFlow(Q_in=red(self._q_in), Q_out=red(self._q_out), energy=red(self._energy),
+                        dissipation=red(self._diss), iterations=iterations, factorized=factorized,
+                        time=time.perf_counter() - t0)
+
+    # ---- fields -------------------------------------------------------------------------------------
+    def pressure_space(self):
+        """(P1 pressure space, map into W) for reading unit pressures at dofs."""
+        return self.W.sub(1).collapse()
+
+    def fields(self):
+        """Collapsed copies (velocity, pressure) of the unit solution."""
+        return self.w.sub(0).collapse(), self.w.sub(1).collapse()
