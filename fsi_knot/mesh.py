@@ -151,7 +151,7 @@ def _channel(msh, ct, ft, tag: int) -> ChannelMesh:
                        geom_map=np.asarray(geom_map), inlet=inlet, outlet=outlet, wall=wall)
 
 
-def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0) -> JunctionMesh:
+def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0, layered: bool = False) -> JunctionMesh:
     """Mesh (or read) a junction on ``rank`` and build its dolfinx meshes over ``comm``.
 
     Parameters
@@ -164,7 +164,13 @@ def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0) -> JunctionMe
         The 3D meshes are distributed over it.
     rank : int
         The rank that runs gmsh.
+    layered : bool
+        Build the layered (extruded) mesh of :mod:`geometry.layered` from a JunctionGeometry
+        instead of gmsh's unstructured tetrahedra (valid under any vertical membrane motion).
     """
+    if layered:
+        return _load_layered(source if source is not None else gc.JunctionGeometry(), comm, rank)
+
     def mesh_on_root():
         with gc.session():
             if isinstance(source, gc.JunctionModel):
@@ -195,22 +201,45 @@ def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0) -> JunctionMe
                         geom=geom)
 
 
-def _planar(build, geom, comm, transform=None) -> PlanarMesh:
+def _load_layered(geom: gc.JunctionGeometry, comm, rank: int) -> JunctionMesh:
+    from geometry.layered import build_layered, window_of
+
+    def work():
+        with gc.session():
+            m3, fp = build_layered(geom)
+        return m3, window_of(fp)
+
+    m3, window = _on_root(comm, rank, work)
+    if comm.rank != rank:   # the 3D data sits on `rank`; mesh_from_arrays distributes it
+        m3 = gc.TaggedMesh(np.zeros((0, 3)), np.zeros((0, 4), np.int64), np.zeros(0, np.int32),
+                           np.zeros((0, 3), np.int64), np.zeros(0, np.int32))
+    msh, ct, ft = mesh_from_arrays(comm, m3.points, m3.cells, m3.cell_values, m3.facets, m3.facet_values)
+    upper, lower = _channel(msh, ct, ft, gc.UPPER), _channel(msh, ct, ft, gc.LOWER)
+    membrane, _, membrane_ft = mesh_from_arrays(MPI.COMM_SELF, window.points, window.cells,
+                                                window.cell_values, window.facets, window.facet_values)
+    return JunctionMesh(comm=comm, mesh=msh, cell_tags=ct, facet_tags=ft, upper=upper, lower=lower,
+                        membrane=membrane, membrane_facet_tags=membrane_ft, window=window,
+                        membrane_nodes=np.asarray(membrane.geometry.input_global_indices, dtype=np.int64),
+                        geom=geom)
+
+
+def _planar(build, geom, comm, transform=None, distributed: bool = False) -> PlanarMesh:
+    """Mesh on rank 0 of ``comm`` (default COMM_WORLD); redundant copies on COMM_SELF, or distributed."""
     geom = geom if geom is not None else gc.JunctionGeometry()
-    if comm is None or comm.size == 1:  # redundant: mesh on world rank 0, build on every rank
-        world = MPI.COMM_WORLD
+    comm = MPI.COMM_WORLD if comm is None else comm
+    if not distributed or comm.size == 1:  # redundant: every rank of comm builds its own copy
 
         def work():
             with gc.session():
                 arrays = build(geom).tagged_arrays(gdim=2)
             return transform(arrays) if transform else arrays
 
-        arrays = _on_root(world, 0, work)
-        msh, ct, ft = mesh_from_arrays(comm or MPI.COMM_SELF, arrays.points, arrays.cells,
+        arrays = _on_root(comm, 0, work)
+        msh, ct, ft = mesh_from_arrays(MPI.COMM_SELF, arrays.points, arrays.cells,
                                        arrays.cell_values, arrays.facets, arrays.facet_values)
         return PlanarMesh(mesh=msh, cell_tags=ct, facet_tags=ft, geom=geom, arrays=arrays)
     if transform is not None:
-        raise ValueError("a footprint matched to the junction window is built redundantly only (comm=None)")
+        raise ValueError("a footprint matched to the junction window is built redundantly only")
     if comm.rank == 0:
         with gc.session():
             _on_root(comm, 0, lambda: build(geom).activate())
@@ -221,22 +250,22 @@ def _planar(build, geom, comm, transform=None) -> PlanarMesh:
     return PlanarMesh(mesh=msh, cell_tags=ct, facet_tags=ft, geom=geom, arrays=None)
 
 
-def load_window(geom: gc.JunctionGeometry | None = None, comm=None) -> PlanarMesh:
+def load_window(geom: gc.JunctionGeometry | None = None, comm=None, distributed: bool = False) -> PlanarMesh:
     """The window rectangle ``w_l x w_u`` alone (membrane-only solves).
 
-    ``comm=None``: meshed on world rank 0 and built on ``COMM_SELF`` on every rank (redundant);
-    otherwise distributed over ``comm``. Tags: cells ``WINDOW``; edges 31 (``x = ±w_l/2``),
-    32 (``z = ±w_u/2``).
+    Meshed on rank 0 of ``comm`` (default COMM_WORLD; collective over it) and built on
+    ``COMM_SELF`` on every rank (redundant), or distributed over ``comm`` with ``distributed``.
+    Tags: cells ``WINDOW``; edges 31 (``x = ±w_l/2``), 32 (``z = ±w_u/2``).
     """
-    return _planar(gf.build_window, geom, comm)
+    return _planar(gf.build_window, geom, comm, distributed=distributed)
 
 
 def load_footprint(geom: gc.JunctionGeometry | None = None, comm=None,
-                   window: gc.TaggedMesh | None = None) -> PlanarMesh:
+                   window: gc.TaggedMesh | None = None, distributed: bool = False) -> PlanarMesh:
     """The plus-shaped footprint of both channels (2D Reynolds solver), tags as in geometry.footprint.
 
     ``window``: the junction's window arrays (``JunctionMesh.window``) to make the footprint's
     window cells exactly the membrane's triangles (same ``geom`` required; redundant mode only).
     """
     transform = None if window is None else (lambda arrays: gf.replace_window(arrays, window))
-    return _planar(gf.build_footprint, geom, comm, transform)
+    return _planar(gf.build_footprint, geom, comm, transform, distributed=distributed)

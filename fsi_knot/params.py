@@ -79,6 +79,8 @@ class Validated:
 
     def __post_init__(self) -> None:
         for f in fields(self):  # type: ignore[arg-type]
+            if getattr(self, f.name) is None and f.default is None:
+                continue                      # optional field left unset
             check_value(f"{self.section}.{f.name}" if self.section else f.name, getattr(self, f.name), f.metadata)
 
     def replace(self, **changes):
@@ -114,10 +116,14 @@ class Channel(Validated):
         return (2.0 / 3.0 if self.shape == "conforming" else 1.0) * self.width * self.height
 
     def depth(self, s):
-        """Channel depth h(s) (m) at transverse coordinate s, |s| <= w/2."""
+        """Channel depth h(s) (m) at transverse coordinate s (meaningful for |s| <= w/2).
+
+        Uniform for a rectangle; the parabola is clipped at 0, so points a rounding error
+        outside the side walls get depth 0 (conforming) or h0 (rectangular), never garbage.
+        """
         s = np.asarray(s, dtype=float)
         if self.shape == "rectangular":
-            return np.where(np.abs(s) <= self.width / 2, self.height, 0.0)
+            return np.full_like(s, self.height)
         return np.clip(self.height * (1.0 - 4.0 * s**2 / self.width**2), 0.0, None)
 
 
@@ -243,3 +249,34 @@ class PressureSweep(Validated):
     @property
     def dp_max(self) -> float:
         return float(np.max(np.abs(self.dp)))
+
+
+FIDELITIES = ("reduced", "lubrication", "stokes", "auto")
+COUPLING_METHODS = ("constant", "aitken", "iqn-ils")
+STOKES_SOLVERS = ("reuse", "mumps", "iterative")
+
+
+@dataclass(frozen=True)
+class Numerics(Validated):
+    """How a scene is solved: fidelity, mesh level, coupling and solver options.
+
+    ``margin``: meshed channel length beyond the window on each side (m); None = the wider of the
+    two channel widths (see the margin sensitivity test). ``eps_gap``: the membrane keeps at least
+    this fraction of the local depth open. ``tol``: relative coupling tolerance on the deflection
+    and on Q. ``Q_tol``: with ``fidelity = "auto"``, the accepted relative error in Q.
+    """
+
+    section: ClassVar[str] = "numerics"
+    fidelity: str = choice("stokes", FIDELITIES, "model fidelity")
+    level: int = integer(0, ge=0, le=6, doc="mesh refinement level")
+    margin: float | None = quantity(None, U.LENGTH, gt=0.0, le=1.0, doc="meshed length beyond the window")
+    eps_gap: float = quantity(0.02, U.DIMENSIONLESS, gt=0.0, lt=1.0, doc="residual gap fraction")
+    coupling: str = choice("iqn-ils", COUPLING_METHODS, "coupling acceleration")
+    tol: float = quantity(1e-6, U.DIMENSIONLESS, gt=0.0, lt=0.1, doc="coupling tolerance")
+    max_iterations: int = integer(60, ge=1, le=10000, doc="coupling iterations per point")
+    omega: float = quantity(0.5, U.DIMENSIONLESS, gt=0.0, le=1.5, doc="(initial) relaxation")
+    reuse: int = integer(8, ge=0, le=100, doc="IQN-ILS: previous points whose history is kept")
+    stokes_solver: str = choice("reuse", STOKES_SOLVERS, "Stokes linear solver")
+    mesh: str = choice("layered", ("layered", "unstructured"), "stokes mesh: extruded layers or gmsh tets")
+    wall_correction: bool = choice(True, (True, False), "lubrication side-wall correction")
+    Q_tol: float = quantity(0.02, U.DIMENSIONLESS, gt=0.0, lt=1.0, doc="auto fidelity: error budget in Q")

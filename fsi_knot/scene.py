@@ -18,6 +18,7 @@ A scene file (all sections optional; defaults are the paper's conforming device)
     [tube]                    # radius, length (connector tube at each channel end)
     [pressure]                # min, max, points   or   values = [...]
     [reduced]                 # dp_I, L_eff (the paper's reduced-model constants)
+    [numerics]                # fidelity, level, margin, eps_gap, coupling, tol, ... (params.Numerics)
 
 Values are SI numbers or strings with units (``"40 kPa"``). Unknown keys are errors.
 """
@@ -30,7 +31,7 @@ from typing import Any, Mapping
 
 from . import units as U
 from .errors import InputError
-from .params import Channel, Device, Fluid, Membrane, PressureSweep, Reduced, Tube, check_value
+from .params import Channel, Device, Fluid, Membrane, Numerics, PressureSweep, Reduced, Tube, check_value
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
 
@@ -45,6 +46,7 @@ class Scene:
     fluid: Fluid = field(default_factory=Fluid)
     pressure: PressureSweep = field(default_factory=PressureSweep)
     reduced: Reduced = field(default_factory=Reduced)
+    numerics: Numerics = field(default_factory=Numerics)
     source: str = ""  # the TOML text this scene came from ("" if built in Python)
 
     @classmethod
@@ -93,7 +95,7 @@ def _convert(cls, data: Mapping[str, Any], path: str, base=None):
         raise InputError(msg) from None
 
 
-_TOP_KEYS = ("name", "knot", "channel", "membrane", "fluid", "tube", "pressure", "reduced")
+_TOP_KEYS = ("name", "knot", "channel", "membrane", "fluid", "tube", "pressure", "reduced", "numerics")
 
 
 def scene_from_dict(data: Mapping[str, Any], source: str = "", default_name: str = "scene") -> Scene:
@@ -128,6 +130,7 @@ def scene_from_dict(data: Mapping[str, Any], source: str = "", default_name: str
                   fluid=_convert(Fluid, data.get("fluid", {}), "fluid"),
                   pressure=_convert(PressureSweep, data.get("pressure", {}), "pressure"),
                   reduced=_convert(Reduced, data.get("reduced", {}), "reduced"),
+                  numerics=_convert(Numerics, data.get("numerics", {}), "numerics"),
                   source=source)
     from .reduced.knots import Knot  # validate the knot notation now, not at solve time
     Knot.parse(scene.knot)
@@ -162,7 +165,8 @@ def scene_to_toml(scene: Scene) -> str:
     for side in ("upper", "lower"):
         lines += [f"[channel.{side}]", *table(scene.device.channel(side)), ""]
     for sec, obj in (("membrane", scene.device.membrane), ("tube", scene.device.tube),
-                     ("fluid", scene.fluid), ("pressure", scene.pressure), ("reduced", scene.reduced)):
+                     ("fluid", scene.fluid), ("pressure", scene.pressure), ("reduced", scene.reduced),
+                     ("numerics", scene.numerics)):
         lines += [f"[{sec}]", *table(obj), ""]
     return "\n".join(lines)
 

@@ -155,7 +155,7 @@ def test_window_and_footprint_meshes(junction):
 
 
 def test_distributed_planar_mesh():
-    w = fm.load_window(gc.JunctionGeometry(upper_width=0.5e-3), comm=MPI.COMM_WORLD)
+    w = fm.load_window(gc.JunctionGeometry(upper_width=0.5e-3), comm=MPI.COMM_WORLD, distributed=True)
     assert integral(w.mesh, ufl.dx(domain=w.mesh)) == pytest.approx(0.96e-3 * 0.5e-3, rel=1e-12)
 
 

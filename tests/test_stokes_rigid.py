@@ -14,9 +14,9 @@ from fsi_knot.params import Channel
 ETA = 0.9e-3
 
 
-def channel_errors(shape, level, solver="reuse"):
+def channel_errors(shape, level, solver="reuse", layered=True):
     g = JunctionGeometry(upper_shape=shape, lower_shape=shape, level=level)
-    jm = load_junction(g)
+    jm = load_junction(g, layered=layered)
     out = {}
     for side in ("upper", "lower"):
         ch = jm.channel(side)
@@ -30,7 +30,7 @@ def channel_errors(shape, level, solver="reuse"):
 
 @pytest.fixture(scope="module")
 def rect1():
-    return channel_errors("rectangular", 1)
+    return channel_errors("rectangular", 0)      # the default level, layered mesh
 
 
 def test_rectangular_resistance_within_half_percent_at_default_level(rect1):
@@ -45,11 +45,12 @@ def test_conservation_and_dissipation(rect1):
         assert r.dissipation == pytest.approx(r.Q_out * 1.0, rel=1e-3)  # physical 2 eta eps:eps
 
 
-def test_convergence_under_refinement():
+@pytest.mark.parametrize("layered", [pytest.param(True, marks=pytest.mark.slow), False])
+def test_convergence_under_refinement(layered):
     """Resistance error falls with level (rectangular ~3rd order; faceted parabola ~2nd)."""
     for shape, min_rate in (("rectangular", 2.0), ("conforming", 1.5)):
-        e0 = [abs(r.R / R - 1) for r, R, _ in channel_errors(shape, 0).values()]
-        e1 = [abs(r.R / R - 1) for r, R, _ in channel_errors(shape, 1).values()]
+        e0 = [abs(r.R / R - 1) for r, R, _ in channel_errors(shape, 0, layered=layered).values()]
+        e1 = [abs(r.R / R - 1) for r, R, _ in channel_errors(shape, 1, layered=layered).values()]
         for a, b in zip(e0, e1):
             assert np.log(a / b) / np.log(1.5) > min_rate, shape
 

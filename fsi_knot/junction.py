@@ -1,0 +1,327 @@
+"""The coupled single junction [12]: fluid (stokes | lubrication) + lumped network + FvK membrane.
+
+One point (applied pressure dp) is a partitioned fixed point on the deflection zeta (the ζ dofs
+of the membrane's P2 space):
+
+    zeta -> move the fluid geometry / gap -> unit solves of both channels (R_upper, R_lower, p̂)
+         -> network: Q and port pressures -> load q = p_upper - p_lower on the window
+         -> membrane (Newton, warm start) -> new zeta
+
+accelerated by constant relaxation, Aitken or IQN-ILS (`fsi_knot.coupling`), with a predictor
+from earlier points and every iterate projected onto the admissible gap. Each channel is linear
+for a fixed geometry, so the network scales unit fields instead of re-solving per pressure.
+A point that does not converge is returned with ``converged = False`` and its history.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geometry.crossing import WINDOW, JunctionGeometry
+
+from .compat import MPI, dolfinx, function_space, ufl
+from .coupling import Bounds, CouplingOptions, IterationRecord, make_accelerator, solve_fixed_point
+from .errors import InputError
+from .fluid.lubrication import ChannelReynolds
+from .fluid.motion import column_displacement
+from .fluid.stokes import ChannelStokes, StokesOptions
+from .lumped import JunctionNetwork, PortPressures
+from .membrane.solver import MembraneSolver, channel_depth
+from .mesh import load_footprint, load_junction, load_window
+from .params import Numerics
+from .scene import Scene
+from .transfer import PointEvaluator, match_points
+
+log = logging.getLogger(__name__)
+SIDES = ("upper", "lower")
+
+
+def junction_geometry(scene: Scene, level: int | None = None, margin: float | None = None) -> JunctionGeometry:
+    """gmsh geometry of the scene's junction (margin default: the wider channel width)."""
+    d, num = scene.device, scene.numerics
+    m = margin if margin is not None else (num.margin if num.margin is not None else max(d.upper.width, d.lower.width))
+    return JunctionGeometry(upper_shape=d.upper.shape, lower_shape=d.lower.shape, upper_width=d.upper.width,
+                            lower_width=d.lower.width, upper_height=d.upper.height, lower_height=d.lower.height,
+                            margin=m, level=num.level if level is None else level)
+
+
+# ------------------------------------------------------------------------------------------------
+# fluid adapters: same interface for both fidelities
+# ------------------------------------------------------------------------------------------------
+class StokesFluid:
+    """3D Taylor-Hood Stokes in both meshed channels (distributed over ``comm``)."""
+
+    name = "stokes"
+
+    def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
+        self.scene, self.comm = scene, comm
+        self.jm = load_junction(geom, comm, layered=scene.numerics.mesh == "layered")
+        self.membrane_mesh = self.jm.membrane
+        opts = StokesOptions(solver=scene.numerics.stokes_solver)
+        self.solvers, self._zeta_eval, self._p_idx = {}, {}, {}
+        eta = scene.fluid.viscosity
+        Vq = self.load_space = function_space(self.membrane_mesh, "Lagrange", 1)
+        qx = Vq.tabulate_dof_coordinates()[:, :2]
+        tol = 1e-9 * max(geom.upper_width, geom.lower_width)
+        for side in SIDES:
+            ch = self.jm.channel(side)
+            cs = self.solvers[side] = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW],
+                                                    eta, opts)
+            self._zeta_eval[side] = PointEvaluator(self.membrane_mesh, cs.x_ref[:, [0, 2]], outside="zero")
+            # window pressure dofs of this channel, gathered on every rank, matched to membrane P1 dofs
+            Qs, qmap = cs.pressure_space()
+            facets = ch.facet_tags.find(WINDOW)
+            wdofs, qdofs = dolfinx.fem.locate_dofs_topological((cs.W.sub(1), Qs), 2, facets)
+            coords = Qs.tabulate_dof_coordinates()[qdofs][:, [0, 2]] if len(qdofs) else np.zeros((0, 2))
+            all_coords = np.concatenate(comm.allgather(coords))
+            idx = match_points(qx, all_coords, tol)
+            if np.any(idx < 0):
+                raise RuntimeError(f"{side} channel: window pressure dofs do not match the membrane vertices")
+            self._p_idx[side] = (np.asarray(wdofs), idx)
+
+    def set_deflection(self, zeta) -> None:
+        eps = self.scene.numerics.eps_gap
+        for side in SIDES:
+            cs, channel = self.solvers[side], self.scene.device.channel(side)
+            z = self._zeta_eval[side](zeta)
+            cs.set_displacement(column_displacement(cs.x_ref, z, side, channel, eps))
+
+    def solve(self):
+        return {side: self.solvers[side].solve() for side in SIDES}
+
+    def _window_unit_pressure(self, side) -> np.ndarray:
+        wdofs, idx = self._p_idx[side]
+        vals = self.solvers[side].w.x.array[wdofs] if len(wdofs) else np.zeros(0)
+        return np.concatenate(self.comm.allgather(vals))[idx]
+
+    def load(self, net: PortPressures):
+        """Transmural load q = p_upper - p_lower (Pa) at the membrane's P1 dofs."""
+        pu = net.upper_out + net.dp_upper * self._window_unit_pressure("upper")
+        pl = net.lower_out + net.dp_lower * self._window_unit_pressure("lower")
+        q = dolfinx.fem.Function(self.load_space)
+        q.x.array[:] = pu - pl
+        return q
+
+    def min_jacobian(self) -> float:
+        return min(s.min_jacobian_ratio() for s in self.solvers.values())
+
+    @property
+    def num_dofs(self) -> int:
+        return sum(s.num_dofs for s in self.solvers.values())
+
+
+class LubricationFluid:
+    """2D Reynolds equation on both channels' footprints (redundant on every rank of ``comm``)."""
+
+    name = "lubrication"
+
+    def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
+        self.scene, self.comm = scene, comm
+        win = load_window(geom, comm)
+        fp = load_footprint(geom, comm, window=win.arrays)
+        self.membrane_mesh = win.mesh
+        self.load_space = function_space(self.membrane_mesh, "Lagrange", 2)
+        qx = self.load_space.tabulate_dof_coordinates()[:, :2]
+        self.solvers, self._zeta_eval, self._p_eval = {}, {}, {}
+        for side in SIDES:
+            cr = self.solvers[side] = ChannelReynolds(fp, side, scene.device.channel(side), scene.fluid.viscosity,
+                                                      wall_correction=scene.numerics.wall_correction)
+            self._zeta_eval[side] = PointEvaluator(self.membrane_mesh, cr.dof_x, outside="zero")
+            self._p_eval[side] = PointEvaluator(cr.mesh, qx)
+            if not np.all(self._p_eval[side].inside):
+                raise RuntimeError(f"{side} footprint does not cover the window")
+
+    def set_deflection(self, zeta) -> None:
+        for side in SIDES:
+            self.solvers[side].set_deflection(self._zeta_eval[side](zeta), self.scene.numerics.eps_gap)
+
+    def solve(self):
+        return {side: self.solvers[side].solve() for side in SIDES}
+
+    def load(self, net: PortPressures):
+        pu = net.upper_out + net.dp_upper * self._p_eval["upper"](self.solvers["upper"].p)
+        pl = net.lower_out + net.dp_lower * self._p_eval["lower"](self.solvers["lower"].p)
+        q = dolfinx.fem.Function(self.load_space)
+        q.x.array[:] = pu - pl
+        return q
+
+    def min_jacobian(self) -> float:
+        return 1.0   # no moving mesh; see min_gap_ratio
+
+    @property
+    def num_dofs(self) -> int:
+        return sum(s.num_dofs for s in self.solvers.values())
+
+
+FLUIDS = {"stokes": StokesFluid, "lubrication": LubricationFluid}
+
+
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class PointResult:
+    """One coupled point (SI units)."""
+
+    dp: float
+    Q: float = math.nan
+    dp_m_mean: float = math.nan         # window-averaged transmural pressure (Pa)
+    zeta_max: float = math.nan          # signed deflection of largest magnitude (m)
+    zeta_center: float = math.nan
+    R_upper: float = math.nan           # meshed parts at the converged geometry (Pa s/m^3)
+    R_lower: float = math.nan
+    coupling_iterations: int = 0
+    converged: bool = False
+    wall_time: float = 0.0
+    min_jacobian: float = math.nan      # min det J / det J_ref of the fluid cells (stokes)
+    min_gap_ratio: float = math.nan     # min over the window of the open gap / undeformed depth
+    membrane_newton: int = 0
+    max_strain: float = math.nan
+    max_slope: float = math.nan
+    contact_fraction: float = math.nan
+    message: str = ""
+    history: list = field(default_factory=list)   # IterationRecord per coupling iteration
+
+    SCALARS = ("dp", "Q", "dp_m_mean", "zeta_max", "zeta_center", "R_upper", "R_lower", "coupling_iterations",
+               "converged", "wall_time", "min_jacobian", "min_gap_ratio", "membrane_newton", "max_strain",
+               "max_slope", "contact_fraction")
+
+    def as_dict(self, history: bool = True) -> dict:
+        d = {k: getattr(self, k) for k in self.SCALARS}
+        d["message"] = self.message
+        if history:
+            d["history"] = [dataclasses.asdict(h) for h in self.history]
+        return d
+
+
+class CoupledJunction:
+    """A single-junction scene solved at one fidelity and level; `solve(dp)` per point.
+
+    Parameters
+    ----------
+    scene : Scene — device, fluid and `scene.numerics` (fidelity, level, coupling, ...)
+    comm : MPI communicator of the 3D fluid (the membrane is redundant on every rank)
+    """
+
+    def __init__(self, scene: Scene, comm=MPI.COMM_WORLD):
+        num = scene.numerics
+        if num.fidelity not in FLUIDS:
+            raise InputError(f"numerics.fidelity = {num.fidelity!r}: a coupled junction needs 'stokes' or 'lubrication'")
+        from .reduced.knots import Knot
+        if Knot.parse(scene.knot).n_units != 1:
+            raise InputError(f"knot = {scene.knot!r}: the first-principles solver handles single-junction knots ([12])")
+        t0 = time.perf_counter()
+        self.scene, self.comm = scene, comm
+        self.geom = junction_geometry(scene)
+        self.network = JunctionNetwork.build(scene.device, scene.fluid, self.geom.margin, self.geom.margin)
+        self.fluid = FLUIDS[num.fidelity](scene, self.geom, comm)
+        dev = scene.device
+        self.membrane = MembraneSolver(self.fluid.membrane_mesh, dev.membrane,
+                                       lower_depth=channel_depth(dev.lower, "lower"),
+                                       upper_depth=channel_depth(dev.upper, "upper"), eps_gap=num.eps_gap)
+        Vz = self.membrane.Vz
+        zx = Vz.tabulate_dof_coordinates()
+        self._depth_lower = dev.lower.depth(zx[:, 0])
+        self._depth_upper = dev.upper.depth(zx[:, 1])
+        self.bounds = Bounds(lower=-(1 - num.eps_gap) * self._depth_upper, upper=(1 - num.eps_gap) * self._depth_lower)
+        self.zeta = dolfinx.fem.Function(Vz)
+        self._center = PointEvaluator(self.fluid.membrane_mesh, np.zeros((1, 2)))
+        self.options = CouplingOptions(method=num.coupling, tol=num.tol, max_iterations=num.max_iterations,
+                                       omega=num.omega, reuse=num.reuse)
+        self.accelerator = make_accelerator(self.options)
+        self._area = dev.upper.width * dev.lower.width
+        self._converged: list[tuple[float, np.ndarray]] = []   # (dp, zeta) of converged points
+        self.fluid_solves = 0
+        self.setup_time = time.perf_counter() - t0
+        log.info("%s junction, level %d: %d fluid dofs, %d membrane dofs, set up in %.1f s", num.fidelity,
+                 num.level, self.fluid.num_dofs, self.membrane.num_dofs, self.setup_time)
+
+    # ---- one evaluation of the fixed-point map ------------------------------------------------
+    def _evaluate(self, dp: float, x: np.ndarray):
+        self.zeta.x.array[:] = x
+        self.fluid.set_deflection(self.zeta)
+        flows = self.fluid.solve()
+        self.fluid_solves += 1
+        net = self.network.solve(dp, flows["upper"].R, flows["lower"].R)
+        q = self.fluid.load(net)
+        res = self.membrane.solve(q)
+        if not res.converged:
+            raise FloatingPointError(f"membrane Newton did not converge (load fraction {res.load_fraction:.3g})")
+        return res.zeta.x.array.copy(), net.Q, (net, flows, q, res)
+
+    def _predict(self, dp: float) -> np.ndarray:
+        """Deflection predicted from earlier converged points of the same sign (tension scaling)."""
+        pts = [(d, z) for d, z in self._converged if d != 0 and np.sign(d) == np.sign(dp)]
+        if not pts or dp == 0:
+            return np.zeros(self.zeta.x.array.shape)
+        pts.sort(key=lambda p: abs(abs(p[0]) - abs(dp)))
+        s = np.cbrt(abs(dp))
+        if len(pts) == 1:
+            d1, z1 = pts[0]
+            return self.bounds.project(z1 * s / np.cbrt(abs(d1)))
+        (d1, z1), (d2, z2) = pts[0], pts[1]
+        s1, s2 = np.cbrt(abs(d1)), np.cbrt(abs(d2))
+        return self.bounds.project(z1 + (z1 - z2) * (s - s1) / (s2 - s1 if s2 != s1 else 1.0) if s1 != s2 else z1)
+
+    def solve(self, dp: float, callback=None) -> PointResult:
+        """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point."""
+        t0 = time.perf_counter()
+        if not math.isfinite(dp):
+            raise InputError(f"dp = {dp!r}: must be finite")
+        out = PointResult(dp=float(dp))
+        x0 = self._predict(dp)
+        scale = 1e-12 * max(self.scene.device.upper.height, self.scene.device.lower.height)
+        try:
+            fp = solve_fixed_point(lambda x: self._evaluate(dp, x), x0, self.accelerator, self.options,
+                                   bounds=self.bounds, x_scale=scale, callback=callback)
+        except (RuntimeError, ValueError) as exc:      # a fluid/linear-solver failure: record it
+            out.message = f"failed: {exc}"
+            out.wall_time = time.perf_counter() - t0
+            log.warning("dp = %g Pa: %s", dp, out.message)
+            self.membrane.reset()
+            return out
+        out.history, out.coupling_iterations, out.converged, out.message = (fp.history, fp.iterations,
+                                                                          fp.converged, fp.message)
+        if fp.output is not None:
+            net, flows, q, res = fp.output
+            zeta = fp.x
+            self.zeta.x.array[:] = zeta
+            out.Q = net.Q
+            out.R_upper, out.R_lower = flows["upper"].R, flows["lower"].R
+            out.dp_m_mean = self._mean(q)
+            i = int(np.argmax(np.abs(zeta)))
+            out.zeta_max = float(zeta[i])
+            out.zeta_center = float(self._center(self.zeta)[0])
+            out.min_jacobian = self.fluid.min_jacobian()
+            gl = np.divide(self._depth_lower - zeta, self._depth_lower, out=np.ones_like(zeta), where=self._depth_lower > 0)
+            gu = np.divide(self._depth_upper + zeta, self._depth_upper, out=np.ones_like(zeta), where=self._depth_upper > 0)
+            out.min_gap_ratio = float(min(gl.min(), gu.min()))
+            out.membrane_newton = res.newton_iterations
+            out.max_strain, out.max_slope = res.max_strain, res.max_slope
+            out.contact_fraction = res.contact_fraction if res.contact_fraction is not None else 0.0
+        if out.converged and not out.min_jacobian > 0:
+            out.converged = False
+            out.message = (f"inverted fluid cells (min det J ratio {out.min_jacobian:.3g}): refine the level or "
+                           "raise numerics.eps_gap")
+        if out.converged:
+            self._converged.append((float(dp), fp.x.copy()))
+            self._converged = self._converged[-4:]
+        else:
+            log.warning("dp = %g Pa: coupling %s", dp, out.message)
+            self.membrane.reset()
+        out.wall_time = time.perf_counter() - t0
+        return out
+
+    def _mean(self, q) -> float:
+        form = dolfinx.fem.form(q * ufl.dx)
+        return float(dolfinx.fem.assemble_scalar(form)) / self._area
+
+    def rigid_flow(self, dp: float) -> float:
+        """Q (m^3/s) with the membrane held flat (first fluid solve on the undeformed geometry)."""
+        self.zeta.x.array[:] = 0.0
+        self.fluid.set_deflection(self.zeta)
+        f = self.fluid.solve()
+        return self.network.solve(dp, f["upper"].R, f["lower"].R).Q
