@@ -235,6 +235,7 @@ class CoupledJunction:
         self._area = dev.upper.width * dev.lower.width
         self._converged: list[tuple[float, np.ndarray]] = []   # (dp, zeta) of converged points
         self.fluid_solves = 0
+        self.last_load = None      # transmural load (Function) of the last solved point
         self.setup_time = time.perf_counter() - t0
         log.info("%s junction, level %d: %d fluid dofs, %d membrane dofs, set up in %.1f s", num.fidelity,
                  num.level, self.fluid.num_dofs, self.membrane.num_dofs, self.setup_time)
@@ -287,6 +288,7 @@ class CoupledJunction:
                                                                           fp.converged, fp.message)
         if fp.output is not None:
             net, flows, q, res = fp.output
+            self.last_load = q
             zeta = fp.x
             self.zeta.x.array[:] = zeta
             out.Q = net.Q

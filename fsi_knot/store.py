@@ -119,8 +119,8 @@ def knot_key(knot: str) -> str:
 
 
 def write_reduced_curve(group: h5py.Group, curve, network=None) -> None:
-    """Store a `ReducedCurve` (and per-junction transmural pressures) in ``group``."""
-    set_attrs(group, {"knot": curve.knot, "category": curve.category, "fidelity": "reduced",
+    """Store a `ReducedCurve` (and per-junction transmural pressures) in ``group`` (attribute model="reduced")."""
+    set_attrs(group, {"knot": curve.knot, "category": curve.category, "model": "reduced",
                       "Q_limit": curve.Q_limit, "Q_at_dp_max": curve.Q_at_dp_max, "dp_max": curve.dp_max,
                       "dp_actuation": curve.dp_actuation, "R_linear": curve.R_linear})
     for k, u in (("Q_limit", "m^3/s"), ("Q_at_dp_max", "m^3/s"), ("dp_max", "Pa"), ("dp_actuation", "Pa"),

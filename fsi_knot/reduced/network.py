@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InputError
 from ..params import Device, Fluid, Reduced
 from .knots import Knot
-from .laws import half_channel_resistance, junction_base_resistance, junction_factor
+from .laws import half_channel_resistance, junction_base_resistance, junction_factor, tube_resistance
 
 
 @dataclass(frozen=True)
@@ -60,10 +60,14 @@ class KnotNetwork:
         ``dp_I`` (Pa) and ``L_eff`` (m).
     series_resistance : float
         Extra rigid resistance downstream of the knot (Pa s/m^3), e.g. an application device.
+    straight : {'paper', 'exact'}
+        Straight segments by the paper's shallow laws, or by the exact duct resistance of their
+        section (`fsi_knot.fluid.duct`; needs the FEM stack for parabolic sections). The junction
+        law itself is the paper's either way.
     """
 
     def __init__(self, knot: Knot | str, device: Device | Sequence[Device], fluid: Fluid,
-                 reduced: Reduced, series_resistance: float = 0.0):
+                 reduced: Reduced, series_resistance: float = 0.0, straight: str = "paper"):
         self.knot = Knot.parse(knot) if isinstance(knot, str) else knot
         n = self.knot.n_units
         devices = [device] * n if isinstance(device, Device) else list(device)
@@ -71,14 +75,21 @@ class KnotNetwork:
             raise InputError(f"knot {self.knot}: has {n} unit(s) but {len(devices)} device(s) were given")
         if series_resistance < 0:
             raise InputError(f"series_resistance = {series_resistance:g}: must be >= 0 Pa s/m^3")
-        self.devices = devices
+        if straight not in ("paper", "exact"):
+            raise InputError(f"straight = {straight!r}: must be 'paper' or 'exact'")
+        self.devices, self.straight = devices, straight
         self.fluid, self.reduced = fluid, reduced
         self.series_resistance = float(series_resistance)
         self._dir = {+1: self._orient(self.knot.order), -1: self._orient(self.knot.order[::-1])}
 
+    def _half_channel(self, device: Device, side: str) -> float:
+        if self.straight == "paper":
+            return half_channel_resistance(device.channel(side), device.tube, self.fluid)
+        from ..fluid.duct import duct_resistance
+        return duct_resistance(device.channel(side), self.fluid) + tube_resistance(device.tube, self.fluid)
+
     def _orient(self, order) -> _Oriented:
-        Rs = np.array([half_channel_resistance(self.devices[u].channel(side), self.devices[u].tube, self.fluid)
-                       for u, side in order])
+        Rs = np.array([self._half_channel(self.devices[u], side) for u, side in order])
         pos: dict[int, list[int]] = {}
         for i, (u, _) in enumerate(order):
             pos.setdefault(u, []).append(i)
@@ -220,12 +231,12 @@ class ReducedCurve:
 
 
 def reduced_curve(knot: Knot | str, device, fluid: Fluid, reduced: Reduced, dp, dp_max: float | None = None,
-                  symmetric: bool | None = None) -> ReducedCurve:
+                  symmetric: bool | None = None, straight: str = "paper") -> ReducedCurve:
     """Solve the reduced model at pressures ``dp`` (Pa) and summarise (limit, actuation pressure).
 
     ``dp_max`` (default: the largest |dp|) is where the paper reads Q_max and the actuation pressure.
     """
-    net = KnotNetwork(knot, device, fluid, reduced)
+    net = KnotNetwork(knot, device, fluid, reduced, straight=straight)
     dp = np.atleast_1d(np.asarray(dp, dtype=float))
     if dp_max is None:
         dp_max = float(dp[np.argmax(np.abs(dp))]) if dp.size else 0.0

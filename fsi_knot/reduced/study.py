@@ -32,7 +32,8 @@ def run_reduced_study(scene: Scene, out: str | Path, force: bool = False, knots=
         for curve, net in results:
             g = f.require_group(f"runs/{scene.name}/{store.knot_key(curve.knot)}/reduced")
             store.set_attrs(g, {"scene": scene.source or scene_to_toml(scene), "scene_name": scene.name,
-                                "level": -1, "status": "done"})
+                                "scene_id": scene.name, "fidelity": "reduced", "level": -1, "status": "done",
+                                "n_points": len(curve.dp), "n_done": len(curve.dp)})
             store.write_reduced_curve(g, curve, net)
             log.info("wrote %s", g.name)
     return [c for c, _ in results]
