@@ -1,0 +1,209 @@
+"""``fsi-knot browse``: list, tabulate and plot stored results (library side: `fsi_knot.browse`)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import units as U
+from ..errors import InputError
+from .common import emit_json, num, table
+
+ML_MIN = "ml/min"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("browse", help="list / tabulate / plot stored results",
+                       description="Without PATH: every run of the file, one line each, grouped by scene. "
+                                   "PATH = a run group: its points; a group or prefix: the runs under it.")
+    p.add_argument("file", metavar="F.h5", help="results file written by `fsi-knot study`")
+    p.add_argument("path", nargs="?", metavar="PATH",
+                   help="run group, scene/knot group or path prefix, e.g. runs/paper_conforming/k12 "
+                        "(the leading runs/ may be left out)")
+    p.add_argument("--filter", metavar="TEXT",
+                   help="keep runs whose path contains TEXT (or glob, e.g. '*stokes_L1'; or a status: running)")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="Q-dp of all fidelities/levels of a scene/knot group (a run: its group); "
+                        "with --point: deflection and transmural-pressure maps of a FEM run")
+    p.add_argument("--point", nargs="?", type=int, const=-1, metavar="K",
+                   help="point K of a FEM run (negative counts from the end; default: last)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout (SI units)")
+    p.set_defaults(func=cmd_browse)
+
+
+# ---- helpers --------------------------------------------------------------------------------------
+def _kpa(x):
+    return num(U.convert(x, "kPa"))
+
+
+def _mlmin(x):
+    return num(U.convert(x, ML_MIN))
+
+
+def _grid_text(rec, keys) -> list[str]:
+    from ..browse import format_grid_value
+    return [format_grid_value(k, rec.grid[k]) if k in rec.grid else "-" for k in keys]
+
+
+def _listing(recs, title: str) -> str:
+    """One line per run, grouped by scene (base scene name); status counts at the end."""
+    from ..browse import status_counts
+    out = [title]
+    scenes: dict[str, list] = {}
+    for r in recs:
+        scenes.setdefault(r.scene_name or r.scene_id, []).append(r)
+    for name, rs in scenes.items():
+        keys = sorted({k for r in rs for k in r.grid})
+        width = max(len(r.path) for r in rs)        # paths left-aligned (table() right-aligns)
+        heads = (["path".ljust(width)] + keys
+                 + ["status", "points", "failed", "dp_max [kPa]", "Q [ml/min]", "Q/Q_red", "wall [s]"])
+        rows = []
+        for r in rs:
+            ratio = r.Q_at_dp_max / r.Q_reduced_at_dp_max if r.Q_reduced_at_dp_max else math.nan
+            rows.append([r.path.ljust(width)] + _grid_text(r, keys) +
+                        [r.status or "?", f"{r.n_done}/{r.n_points}", str(r.n_failed) if r.n_failed else "-",
+                         _kpa(r.dp_max), _mlmin(r.Q_at_dp_max),
+                         "-" if r.fidelity == "reduced" or not math.isfinite(ratio) else f"{ratio:.3f}",
+                         num(r.wall_time, ".3g")])
+        out.append("")
+        out.append(table(heads, rows, title=f"scene {name}: {len(rs)} run(s)"))
+    counts = status_counts(recs)
+    st = ", ".join(f"{v} {k}" for k, v in counts.items() if k not in ("failed_points", "runs_with_failures"))
+    out.append("")
+    out.append(f"{len(recs)} run(s): {st or 'none'}; {counts['failed_points']} failed point(s) "
+               f"in {counts['runs_with_failures']} run(s)")
+    return "\n".join(out)
+
+
+def _run_text(g, rec) -> str:
+    from ..browse import TABLE_COLUMNS, format_grid_value, run_reduced_curve, run_table, scene_of, scene_summary
+    lines = [f"run {rec.path}",
+             f"  scene {rec.scene_name} (id {rec.scene_id}), knot {rec.knot}, fidelity {rec.fidelity}"
+             + (f", level {rec.level}" if rec.level >= 0 else "")
+             + f"; status {rec.status or '?'}, {rec.n_done}/{rec.n_points} point(s), {rec.n_failed} failed"]
+    if rec.grid:
+        lines.append("  grid: " + ", ".join(f"{k} = {format_grid_value(k, v)}" for k, v in rec.grid.items()))
+    lines += [f"  {s}" for s in scene_summary(scene_of(g))]
+    cost = []
+    if rec.fluid_dofs is not None:
+        cost.append(f"dofs: fluid {rec.fluid_dofs}, membrane {rec.membrane_dofs}")
+    if "setup_time" in g.attrs:
+        cost.append(f"setup {float(g.attrs['setup_time']):.3g} s")
+    if math.isfinite(rec.wall_time):
+        per = f" ({rec.wall_time / rec.n_done:.3g} s/point)" if rec.n_done else ""
+        cost.append(f"wall time {rec.wall_time:.3g} s{per}")
+    if cost:
+        lines.append("  " + "; ".join(cost))
+    red = run_reduced_curve(g)
+    if red:
+        extra = []
+        if "Q_limit" in red:
+            extra.append(f"Q_limit = {_mlmin(red['Q_limit'])} ml/min")
+        if "dp_actuation" in red:
+            extra.append(f"dp_actuation = {_kpa(red['dp_actuation'])} kPa")
+        if extra:
+            lines.append("  reduced model: " + ", ".join(extra))
+    t = run_table(g)
+    rows = []
+    for i in range(rec.n_done):
+        row = [str(i)]
+        for name, _src, _unit, _h in TABLE_COLUMNS:
+            v = t[name][i]
+            if name == "converged":
+                row.append("yes" if v else "NO")
+            elif name == "iterations":
+                row.append(str(int(v)) if math.isfinite(v) else "-")
+            elif name == "gap_ratio":
+                row.append(num(float(v), ".3f"))
+            else:
+                row.append(num(float(v)))
+        rows.append(row)
+    lines.append("")
+    lines.append(table(["#"] + [h for *_x, h in TABLE_COLUMNS], rows))
+    if rec.failed:
+        lines.append(f"not converged: point(s) {', '.join(map(str, rec.failed))}")
+    return "\n".join(lines)
+
+
+def _plot_curves(f, recs, out, title: str) -> str:
+    from ..browse import group_curves
+    from ..plots import fidelity_curves
+    groups = sorted({r.group_path for r in recs})
+    if len(groups) != 1:
+        shown = ", ".join(groups[:3]) + (", ..." if len(groups) > 3 else "")
+        raise InputError(f"--plot needs one scene/knot group; the selection covers {len(groups)}: {shown}"
+                         if groups else "--plot: no runs selected")
+    series, reduced = group_curves(f, recs)
+    fidelity_curves(series, out, reduced=reduced, title=title or groups[0])
+    return groups[0]
+
+
+# ---- command --------------------------------------------------------------------------------------
+def cmd_browse(args) -> int:
+    from .. import browse as B
+    with B.open_results(args.file) as f:
+        path = B.resolve_path(f, args.path) if args.path else ""
+        obj = f.get(path) if path else f
+        run = obj if B.is_run(obj) else None
+        if args.point is not None and run is None:
+            raise InputError("--point needs PATH to be a run group (e.g. runs/<scene>/<knot>/stokes_L0)")
+        if run is not None:
+            return _cmd_run(f, run, args)
+        recs = B.list_runs(f, path or None, args.filter)
+        plot_group = _plot_curves(f, recs, args.plot, "") if args.plot else None
+        info = B.file_info(f)
+        if args.json:
+            emit_json({"file": info["file"], "path": path, "filter": args.filter, "study_name": info["study_name"],
+                       "format_version": info["format_version"], "created": info["created"],
+                       "calibration": info["calibration"], "counts": B.status_counts(recs),
+                       "runs": [r.as_dict() for r in recs], "plot": args.plot, "plot_group": plot_group})
+            return 0
+        what = f"runs under {path}" if path else "runs"
+        title = (f"{info['file']}: study {info['study_name'] or '?'} (created {info['created'] or '?'}), "
+                 f"{len(recs)} {what}" + (f" matching {args.filter!r}" if args.filter else ""))
+        print(_listing(recs, title))
+        if info["calibration"] and not path:
+            cal = info["calibration"]
+            print(f"calibration: {len(cal)} group(s): " + ", ".join(cal[:6]) + (", ..." if len(cal) > 6 else ""))
+        if args.plot:
+            print(f"wrote {args.plot} (Q-dp of {plot_group})")
+    return 0
+
+
+def _cmd_run(f, g, args) -> int:
+    from .. import browse as B
+    from ..plots import membrane_maps
+    rec = B.run_record(g)
+    point = None
+    if args.point is not None:
+        point = B.point_fields(g, args.point)
+    if args.plot:
+        if point is not None:
+            membrane_maps(point["points"], point["cells"], point["zeta"], point["q"], args.plot, window=point["window"],
+                          title=f"{rec.path}  point {point['index']}: Δp = {U.convert(point['dp'], 'kPa'):.4g} kPa, "
+                                f"Q = {U.convert(point['Q'], ML_MIN):.4g} ml/min"
+                                + ("" if point["converged"] else "  (NOT converged)"))
+        else:
+            sibs = B.list_runs(f, rec.group_path, args.filter)
+            _plot_curves(f, sibs, args.plot, "")
+    if args.json:
+        data, units = B.run_datasets(g)
+        obj = {"file": str(f.filename), "path": rec.path, "runs": [rec.as_dict()], "run": rec.as_dict(),
+               "datasets": data, "units": units, "reduced": B.run_reduced_curve(g),
+               "scene": B.scene_of(g), "history": B.run_history(g), "plot": args.plot}
+        if point is not None:
+            obj["point"] = {k: v for k, v in point.items()}
+        emit_json(obj)
+        return 0
+    print(_run_text(g, rec))
+    if point is not None:
+        def rng(v, unit):
+            v = np.asarray(v, float)[np.isfinite(v)]
+            return f"{num(U.convert(float(v.min()), unit))} .. {num(U.convert(float(v.max()), unit))} {unit}" \
+                if v.size else "not stored"
+        print(f"point {point['index']}: dp = {_kpa(point['dp'])} kPa, Q = {_mlmin(point['Q'])} ml/min"
+              f"{'' if point['converged'] else ' (NOT converged)'}, zeta {rng(point['zeta'], 'µm')}, "
+              f"q {rng(point['q'], 'kPa')} on {len(point['points'])} nodes")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
