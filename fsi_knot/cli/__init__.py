@@ -14,7 +14,7 @@ from .. import __version__
 from ..errors import InputError, MissingDependency
 
 # module name -> commands it registers (imported lazily so `reduced` never touches dolfinx)
-COMMAND_MODULES = ("reduced", "membrane", "solve", "study", "browse")
+COMMAND_MODULES = ("reduced", "membrane", "solve", "study", "browse", "calibrate")
 
 EXIT_INPUT = 2
 EXIT_MISSING = 3
