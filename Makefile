@@ -12,14 +12,30 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 export MPLBACKEND := Agg
+# MPI ranks share out the runs of a study; one BLAS thread per rank on 2 cores
+export OPENBLAS_NUM_THREADS := 1
+NP ?= 2
+MPIRUN := mpirun -n $(NP) --oversubscribe
+RESUME ?=
+STUDY_FLAGS := $(if $(RESUME),--resume,--force)
+STUDY_FILES := $(basename $(notdir $(shell grep -l '^\[study\]' studies/*.toml)))
 
-.PHONY: setup test test-slow test-all study clean help
+.PHONY: setup test test-slow test-all study calibrate browse paper-figures reduced-study tradeoff extremes \
+        bench clean help $(addprefix study-,$(STUDY_FILES))
 
 help:
-	@echo "make setup      install the Debian FEniCSx stack if missing, create $(VENV), pip install -e ."
-	@echo "make study      run the main study (results in $(RESULTS)/)"
-	@echo "make test       fast test suite (what CI runs)"
-	@echo "make test-slow  slow tests only"
+	@echo "make setup          install the Debian FEniCSx stack if missing, create $(VENV), pip install -e ."
+	@echo "make study          main study: [12] conforming + rectangular, reduced/lubrication/stokes, 0-40 kPa;"
+	@echo "                    then calibrate L_eff and plot (results in $(RESULTS)/; RESUME=1 continues one)"
+	@echo "make calibrate      fit the reduced model to the main study's curves"
+	@echo "make browse         list the main study's runs"
+	@echo "make paper-figures  the paper's figures from the reduced model and the first-principles runs"
+	@echo "make tradeoff       speed/accuracy ladder (levels 0..2) -> results/tradeoff.h5, .png"
+	@echo "make extremes       stability at the extremes -> results/extremes.h5 + summary"
+	@echo "make bench          performance ratios (bench/)"
+	@echo "make study-NAME     run any study file studies/NAME.toml: $(STUDY_FILES)"
+	@echo "make test           fast test suite (what CI runs)"
+	@echo "make test-slow      slow tests only"
 
 setup: $(VENV)/.installed
 
@@ -41,7 +57,49 @@ test-all: setup
 
 study: setup
 	@mkdir -p $(RESULTS)
+	$(MPIRUN) $(FSI) study studies/default.toml -o $(RESULTS)/default.h5 $(STUDY_FLAGS)
+	$(FSI) calibrate $(RESULTS)/default.h5 --plot $(RESULTS)/default_calibration.png
+	$(FSI) browse $(RESULTS)/default.h5 runs/paper_conforming/k12 --plot $(RESULTS)/default_conforming.png
+	$(FSI) browse $(RESULTS)/default.h5 runs/paper_rectangular/k12 --plot $(RESULTS)/default_rectangular.png
+	$(FSI) browse $(RESULTS)/default.h5 runs/paper_conforming/k12/stokes_L0 --point -1 --plot $(RESULTS)/default_conforming_maps.png
+	$(FSI) browse $(RESULTS)/default.h5
+
+calibrate: setup
+	@test -f $(RESULTS)/default.h5 || $(MAKE) study
+	$(FSI) calibrate $(RESULTS)/default.h5 --plot $(RESULTS)/default_calibration.png
+
+browse: setup
+	@test -f $(RESULTS)/default.h5 || $(MAKE) study
+	$(FSI) browse $(RESULTS)/default.h5
+
+reduced-study: setup
+	@mkdir -p $(RESULTS)
 	$(FSI) reduced-study -o $(RESULTS)/reduced_table1.h5 --plot $(RESULTS)/reduced_table1.png --force
+
+paper-figures: setup reduced-study
+	$(MPIRUN) $(FSI) study studies/paper_figures.toml -o $(RESULTS)/paper_figures.h5 $(STUDY_FLAGS)
+	$(PY) scripts/paper_figures.py $(RESULTS)/paper_figures.h5 $(RESULTS)
+
+$(addprefix study-,$(STUDY_FILES)): study-%: setup
+	@mkdir -p $(RESULTS)
+	$(MPIRUN) $(FSI) study studies/$*.toml -o $(RESULTS)/$*.h5 $(STUDY_FLAGS)
+
+tradeoff: setup
+	@mkdir -p $(RESULTS)
+	$(MPIRUN) $(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
+	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff.h5 --plot $(RESULTS)/tradeoff.png --summary studies/tradeoff_summary.json
+
+extremes: setup
+	@mkdir -p $(RESULTS)
+	$(MPIRUN) $(FSI) study studies/extremes.toml -o $(RESULTS)/extremes.h5 $(STUDY_FLAGS)
+	$(PY) scripts/extremes.py $(RESULTS)/extremes.h5
+
+bench: setup
+	cd bench && ../$(PY) bench_reduced.py
+	cd bench && ../$(PY) bench_coupling.py --fidelity lubrication
+	cd bench && ../$(PY) bench_coupling.py --fidelity stokes
+	cd bench && ../$(PY) bench_point_cost.py
+	cd bench && ../$(PY) bench_scaling.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache

@@ -253,7 +253,7 @@ class PressureSweep(Validated):
 
 FIDELITIES = ("reduced", "lubrication", "stokes", "auto")
 COUPLING_METHODS = ("constant", "aitken", "iqn-ils")
-STOKES_SOLVERS = ("reuse", "mumps", "iterative")
+STOKES_SOLVERS = ("auto", "reuse", "mumps", "iterative")
 
 
 @dataclass(frozen=True)
@@ -276,7 +276,7 @@ class Numerics(Validated):
     max_iterations: int = integer(60, ge=1, le=10000, doc="coupling iterations per point")
     omega: float = quantity(0.5, U.DIMENSIONLESS, gt=0.0, le=1.5, doc="(initial) relaxation")
     reuse: int = integer(8, ge=0, le=100, doc="IQN-ILS: previous points whose history is kept")
-    stokes_solver: str = choice("reuse", STOKES_SOLVERS, "Stokes linear solver")
+    stokes_solver: str = choice("auto", STOKES_SOLVERS, "Stokes linear solver (auto: LU below 150k dofs)")
     mesh: str = choice("layered", ("layered", "unstructured"), "stokes mesh: extruded layers or gmsh tets")
     wall_correction: bool = choice(True, (True, False), "lubrication side-wall correction")
     Q_tol: float = quantity(0.02, U.DIMENSIONLESS, gt=0.0, lt=1.0, doc="auto fidelity: error budget in Q")

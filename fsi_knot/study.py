@@ -69,13 +69,14 @@ class RunSpec:
     fidelity: str
     level: int
     grid: dict = field(default_factory=dict)
+    label: str | None = None         # path tail when it differs from the fidelity (auto runs)
 
     @property
     def path(self) -> str:
         from .reduced.knots import Knot
         knot = Knot.parse(self.scene.knot)
         knot = knot.canonical(all_symmetric(self.scene)) if not knot.letters else knot
-        tail = self.fidelity if self.fidelity == "reduced" else f"{self.fidelity}_L{self.level}"
+        tail = self.label or (self.fidelity if self.fidelity == "reduced" else f"{self.fidelity}_L{self.level}")
         return f"runs/{self.scene_id}/{store.knot_key(str(knot))}/{tail}"
 
     @property
@@ -85,7 +86,8 @@ class RunSpec:
     @property
     def cost(self) -> float:
         """Rough relative cost, to balance runs across ranks."""
-        per_point = {"reduced": 0.001, "lubrication": 1.0, "stokes": 5.0 * 3.5**self.level}[self.fidelity]
+        per_point = {"reduced": 0.001, "lubrication": 1.0, "stokes": 5.0 * 3.5**self.level,
+                     "auto": 5.0}[self.fidelity]
         return per_point * len(self.dp)
 
 
@@ -168,8 +170,8 @@ def load_study(path: str | Path) -> Study:
     if not isinstance(fids, list) or not fids:
         raise InputError("study.fidelities: must be a non-empty list")
     for f in fids:
-        if f not in FIDELITIES or f == "auto":
-            raise InputError(f"study.fidelities: {f!r} must be one of 'reduced', 'lubrication', 'stokes'")
+        if f not in FIDELITIES:
+            raise InputError(f"study.fidelities: {f!r} must be one of {', '.join(map(repr, FIDELITIES))}")
     levels = st.get("levels", [0])
     if not isinstance(levels, list) or not levels or not all(isinstance(l, int) and not isinstance(l, bool)
                                                             and 0 <= l <= 6 for l in levels):
@@ -204,10 +206,10 @@ def load_study(path: str | Path) -> Study:
             grid_si = {k: (U.to_si(v, _grid_dim(k), f"grid.{k}") if _grid_dim(k) and not isinstance(v, bool) else v)
                        for k, v in combo.items()}
             for fid in fids:
-                for level in ([-1] if fid == "reduced" else levels):
+                for level in ([-1] if fid in ("reduced", "auto") else levels):
                     dd = copy.deepcopy(d)
                     if fid != "reduced":
-                        dd.setdefault("numerics", {}).update({"fidelity": fid, "level": level})
+                        dd.setdefault("numerics", {}).update({"fidelity": fid, "level": max(level, 0)})
                     scene = scene_from_dict(dd, default_name=base.name)
                     scene = scene.replace(source=scene_to_toml(scene))
                     if fid != "reduced":
@@ -215,7 +217,7 @@ def load_study(path: str | Path) -> Study:
                         if Knot.parse(scene.knot).n_units != 1:
                             raise InputError(f"{sp.name}: knot {scene.knot} has several units; the {fid} fidelity "
                                              "solves single-junction knots only")
-                    spec = RunSpec(scene, scene_id, fid, level, grid_si)
+                    spec = RunSpec(scene, scene_id, fid, level, grid_si, label="auto" if fid == "auto" else None)
                     if spec.path in seen:
                         raise InputError(f"two runs would be stored at {spec.path}: scene names must be unique")
                     seen.add(spec.path)
@@ -299,7 +301,7 @@ def _append_point(g: h5py.Group, point: dict, history=None, fields=None) -> None
 
 
 # ------------------------------------------------------------------------------------------------
-def _run_reduced(spec: RunSpec, path: Path) -> int:
+def _run_reduced(spec: RunSpec, path: Path, choice=None) -> int:
     from .reduced.network import KnotNetwork
     sc = spec.scene
     net = KnotNetwork(sc.knot, sc.device, sc.fluid, sc.reduced)
@@ -308,6 +310,8 @@ def _run_reduced(spec: RunSpec, path: Path) -> int:
     with h5py.File(path, "a") as f:
         g = _create_run_group(f, spec)
         _truncate(g)
+        if choice is not None:
+            store.set_attrs(g, {"auto_choice": choice.as_dict(), "fidelity_chosen": "reduced", "level_chosen": -1})
         t0 = time.perf_counter()
         for i in range(int(g.attrs["n_done"]), len(spec.dp)):
             _append_point(g, {"dp": spec.dp[i], "Q": Q[i], "converged": True, "coupling_iterations": 0,
@@ -331,10 +335,12 @@ def _fields_of(junction):
     return pts, cells, z.x.array.copy(), q.x.array.copy(), junction.zeta.x.array.copy()
 
 
-def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick) -> int:
+def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choice=None) -> int:
+    from .fidelity import validity_warnings
     from .junction import CoupledJunction
     junction = CoupledJunction(spec.scene, comm)
     root = comm.rank == 0
+    warnings: list[str] = []
     with h5py.File(path, "a") if root else _nullcontext() as f:
         if root:
             pts, cells, *_rest, zd = _fields_of(junction)
@@ -345,6 +351,9 @@ def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick) -> i
                 conv = np.asarray(g["converged"][:n0], bool)
                 for i in np.flatnonzero(conv)[-4:]:
                     junction._converged.append((float(g["dp"][i]), np.asarray(g["fields/zeta_dofs"][i])))
+            if choice is not None:
+                store.set_attrs(g, {"auto_choice": choice.as_dict(), "fidelity_chosen": choice.fidelity,
+                                    "level_chosen": choice.level})
             g.attrs["fluid_dofs"] = junction.fluid.num_dofs
             g.attrs["membrane_dofs"] = junction.membrane.num_dofs
             g.attrs["setup_time"] = junction.setup_time
@@ -353,6 +362,11 @@ def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick) -> i
     done = 0
     for i in range(n0, len(spec.dp)):
         r = junction.solve(float(spec.dp[i]))
+        new = [w for w in validity_warnings(spec.scene, r) if w.split(" at dp")[0] not in
+               {x.split(" at dp")[0] for x in warnings}]
+        for w in new:
+            log.warning("%s: %s", spec.path, w)
+        warnings += new
         fields = None
         if store_fields:
             pts, cells, z, q, zd = _fields_of(junction)
@@ -360,6 +374,13 @@ def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick) -> i
         if root:
             with h5py.File(path, "a") as f:
                 _append_point(f[spec.path], r.as_dict(history=False), r.history, fields)
+                if new:
+                    old = json.loads(f[spec.path].attrs.get("warnings", "[]") or "[]")
+                    f[spec.path].attrs["warnings"] = json.dumps(old + new)
+                if not r.converged:   # why a point failed, by point index
+                    fails = json.loads(f[spec.path].attrs.get("failures", "{}") or "{}")
+                    fails[str(int(f[spec.path].attrs["n_done"]) - 1)] = r.message
+                    f[spec.path].attrs["failures"] = json.dumps(fails)
         done += 1
         tick(1, spec, r)
     if root:
@@ -480,11 +501,17 @@ def run_study(study: Study, out: str | Path, *, resume: bool = False, force: boo
     summary = {}
     for s in mine:
         log.info("rank %d: run %s (%d points)", comm.rank, s.path, len(s.dp))
+        choice = None
+        if s.fidelity == "auto":
+            from .fidelity import resolve_auto
+            sc, choice = resolve_auto(s.scene)
+            s = RunSpec(sc, s.scene_id, sc.numerics.fidelity if choice.fidelity != "reduced" else "reduced",
+                        choice.level, s.grid, label="auto")
         if s.fidelity == "reduced":
-            n = _run_reduced(s, target)
+            n = _run_reduced(s, target, choice)
             tick(n - status.get(s.path, ("", 0))[1], s)
         else:
-            n = _run_coupled(s, target, MPI.COMM_SELF, study.fields, tick)
+            n = _run_coupled(s, target, MPI.COMM_SELF, study.fields, tick, choice)
         summary[s.path] = n
     if bar is not None:
         bar.close()

@@ -21,7 +21,7 @@ def register(sub) -> None:
     p.add_argument("scene", metavar="SCENE.toml")
     p.add_argument("--dp", nargs="+", type=_pressure_arg, required=True, metavar="PA",
                    help="applied pressure(s) (Pa, or with units: 10kPa); several run as a continuation sweep")
-    p.add_argument("--fidelity", choices=("lubrication", "stokes"), help="override numerics.fidelity")
+    p.add_argument("--fidelity", choices=("lubrication", "stokes", "auto"), help="override numerics.fidelity")
     p.add_argument("--level", type=int, help="override numerics.level (0..6)")
     p.add_argument("--coupling", choices=COUPLING_METHODS, help="override numerics.coupling")
     p.add_argument("--solver", choices=STOKES_SOLVERS, help="override numerics.stokes_solver")
@@ -38,9 +38,9 @@ def scene_with_overrides(args):
                                  ("eps_gap", getattr(args, "eps_gap", None))) if v is not None}
     if changes:
         scene = scene.replace(numerics=dataclasses.replace(scene.numerics, **changes))
-    if scene.numerics.fidelity not in ("lubrication", "stokes"):
-        raise InputError(f"numerics.fidelity = {scene.numerics.fidelity!r}: `solve` needs 'lubrication' or 'stokes' "
-                         "(use `fsi-knot reduced` for the reduced model)")
+    if scene.numerics.fidelity not in ("lubrication", "stokes", "auto"):
+        raise InputError(f"numerics.fidelity = {scene.numerics.fidelity!r}: `solve` needs 'lubrication', 'stokes' "
+                         "or 'auto' (use `fsi-knot reduced` for the reduced model)")
     return scene
 
 
@@ -48,7 +48,12 @@ def cmd_solve(args) -> int:
     from ..compat import MPI
     from ..junction import CoupledJunction
     from ..reduced.network import KnotNetwork
-    scene = scene_with_overrides(args)
+    from ..fidelity import resolve_auto, validity_warnings
+    scene, choice = resolve_auto(scene_with_overrides(args))
+    if choice is not None and choice.fidelity == "reduced":   # the reduced model meets the tolerance: solve at L0
+        scene = scene.replace(numerics=scene.numerics.replace(fidelity="lubrication", level=0))
+        log.warning("auto fidelity chose the reduced model; `solve` runs the cheapest FEM rung (lubrication L0) "
+                    "and reports the reduced Q beside it")
     comm = MPI.COMM_WORLD
     root = comm.rank == 0
     junction = CoupledJunction(scene, comm)
@@ -59,6 +64,13 @@ def cmd_solve(args) -> int:
         r = junction.solve(dp, callback=lambda h: log.info("  iteration %d: residual %.3e, dQ/Q %.3e", h.iteration,
                                                            h.residual, h.q_change))
         points.append(r)
+    warnings = []
+    for p in points:
+        for w in validity_warnings(scene, p):
+            if w.split(" at dp")[0] not in {x.split(" at dp")[0] for x in warnings}:
+                warnings.append(w)
+                if root:
+                    log.warning("%s", w)
     if args.write_fields:
         from ..output import write_fields
         write_fields(junction, points[-1], args.write_fields)
@@ -66,7 +78,8 @@ def cmd_solve(args) -> int:
         return 0 if all(p.converged for p in points) else 1
     info = {"scene": scene.name, "fidelity": scene.numerics.fidelity, "level": scene.numerics.level,
             "coupling": scene.numerics.coupling, "fluid_dofs": junction.fluid.num_dofs,
-            "membrane_dofs": junction.membrane.num_dofs, "setup_time": junction.setup_time}
+            "membrane_dofs": junction.membrane.num_dofs, "setup_time": junction.setup_time, "warnings": warnings,
+            "auto_choice": choice.as_dict() if choice else None}
     if args.json:
         body = [p.as_dict() for p in points]
         for b, p in zip(body, points):

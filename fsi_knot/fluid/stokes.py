@@ -6,10 +6,12 @@ The geometry moves with the membrane (`set_displacement`); each solve reassemble
 coordinates. Linear solvers:
 
 ``mumps``      direct LU every time the geometry changed.
-``reuse``      (default) LU of an earlier geometry as preconditioner for GMRES on the current
+``reuse``      LU of an earlier geometry as preconditioner for GMRES on the current
                operator; refactorised when GMRES needs more than ``refactor_after`` iterations.
                A coupled point then costs about one factorisation plus cheap solves.
-``iterative``  FGMRES with a Schur-complement fieldsplit and AMG (large levels; see ITERATIVE_OPTIONS).
+``iterative``  FGMRES with a Schur-complement fieldsplit and AMG (large levels; see ITERATIVE_OPTIONS),
+               started from the previous solution.
+``auto``       (default) ``reuse`` up to `DIRECT_LIMIT` dofs per channel, ``iterative`` above.
 """
 from __future__ import annotations
 
@@ -22,7 +24,11 @@ from ..compat import MPI, PETSc, dolfinx, mixed_space, ufl
 from ..errors import InputError
 from . import forms
 
-SOLVERS = ("reuse", "mumps", "iterative")
+SOLVERS = ("auto", "reuse", "mumps", "iterative")
+# `auto`: direct (LU reuse) below this many dofs per channel, iterative above. Measured on the
+# layered conforming channel at level 2 (291k dofs): MUMPS LU 7.4 GB resident vs 2.0 GB iterative;
+# a junction holds two factorisations, so two ranks at level 2 exceed 24 GB with LU.
+DIRECT_LIMIT = 150_000
 
 # Default PETSc options of the `iterative` solver (prefix -stokes_): Schur-complement fieldsplit,
 # GAMG on the velocity block, and S ~ B diag(A)^-1 B^T ("selfp", which follows the thin-gap
@@ -40,7 +46,7 @@ ITERATIVE_OPTIONS = {
 
 @dataclass(frozen=True)
 class StokesOptions:
-    solver: str = "reuse"
+    solver: str = "auto"
     rtol: float = 1e-10          # relative residual of the Krylov solvers
     max_it: int = 1000
     refactor_after: int = 25     # `reuse`: refactorise when GMRES needed more iterations than this
@@ -88,6 +94,9 @@ class ChannelStokes:
         self.mesh, self.opt, self.viscosity = mesh, options or StokesOptions(), viscosity
         self.comm = mesh.comm
         self.W = mixed_space(mesh, ("Lagrange", 2, mesh.geometry.dim), ("Lagrange", 1, None))
+        if self.opt.solver == "auto":
+            import dataclasses
+            self.opt = dataclasses.replace(self.opt, solver="reuse" if self.num_dofs <= DIRECT_LIMIT else "iterative")
         V, _ = self.W.sub(0).collapse()
         fdim = mesh.topology.dim - 1
         wall_facets = np.concatenate([facet_tags.find(t) for t in walls]).astype(np.int32)
@@ -222,6 +231,7 @@ class ChannelStokes:
         else:
             if self._ksp is None:     # Schur fieldsplit works on the operator itself
                 self._ksp = self._new_ksp(self.A, "iterative")
+                self._ksp.setInitialGuessNonzero(True)   # the previous geometry's solution
             self._ksp.solve(self.b, x)
             iterations = self._ksp.getIterationNumber()
             if self._ksp.getConvergedReason() <= 0:
