@@ -10,7 +10,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .plots import _pyplot
+from .plots import _pyplot, save
 from .units import convert
 
 _STYLE = {"a": dict(color="tab:blue", ls="-"), "b": dict(color="tab:red", ls="--"),
@@ -71,8 +71,4 @@ def plot_calibration(fits: Sequence, out: str | Path, title: str = "", points: i
         ax.set_visible(False)
     if title:
         fig.suptitle(title, fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save(fig, out)

@@ -192,6 +192,11 @@ def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0, layered: bool
     else:
         window, geom = _on_root(comm, rank, None)[1:]
         msh, ct, ft = compat.model_to_mesh(None, comm, rank, gdim=3)
+    return _assemble(comm, msh, ct, ft, window, geom)
+
+
+def _assemble(comm, msh, ct, ft, window: gc.TaggedMesh, geom) -> JunctionMesh:
+    """Channel submeshes with their tags and the COMM_SELF membrane mesh of the window arrays."""
     upper, lower = _channel(msh, ct, ft, gc.UPPER), _channel(msh, ct, ft, gc.LOWER)
     membrane, _, membrane_ft = mesh_from_arrays(MPI.COMM_SELF, window.points, window.cells,
                                                 window.cell_values, window.facets, window.facet_values)
@@ -214,13 +219,7 @@ def _load_layered(geom: gc.JunctionGeometry, comm, rank: int) -> JunctionMesh:
         m3 = gc.TaggedMesh(np.zeros((0, 3)), np.zeros((0, 4), np.int64), np.zeros(0, np.int32),
                            np.zeros((0, 3), np.int64), np.zeros(0, np.int32))
     msh, ct, ft = mesh_from_arrays(comm, m3.points, m3.cells, m3.cell_values, m3.facets, m3.facet_values)
-    upper, lower = _channel(msh, ct, ft, gc.UPPER), _channel(msh, ct, ft, gc.LOWER)
-    membrane, _, membrane_ft = mesh_from_arrays(MPI.COMM_SELF, window.points, window.cells,
-                                                window.cell_values, window.facets, window.facet_values)
-    return JunctionMesh(comm=comm, mesh=msh, cell_tags=ct, facet_tags=ft, upper=upper, lower=lower,
-                        membrane=membrane, membrane_facet_tags=membrane_ft, window=window,
-                        membrane_nodes=np.asarray(membrane.geometry.input_global_indices, dtype=np.int64),
-                        geom=geom)
+    return _assemble(comm, msh, ct, ft, window, geom)
 
 
 def _planar(build, geom, comm, transform=None, distributed: bool = False) -> PlanarMesh:

@@ -9,6 +9,16 @@ import numpy as np
 from .units import convert
 
 
+def save(fig, out: str | Path) -> Path:
+    """Write ``fig`` to ``out`` (PNG, 130 dpi; parent folders created) and close it."""
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
 def _pyplot():
     import matplotlib
     matplotlib.use("Agg")
@@ -32,11 +42,7 @@ def knot_curves_by_category(curves: Sequence, out: str | Path, title: str = "") 
     axes[-1].set_xlabel("Δp [kPa]")
     if title:
         fig.suptitle(title, fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save(fig, out)
 
 
 def curves(series: Mapping[str, tuple[np.ndarray, np.ndarray]], out: str | Path, title: str = "",
@@ -53,11 +59,7 @@ def curves(series: Mapping[str, tuple[np.ndarray, np.ndarray]], out: str | Path,
     ax.legend(fontsize=8)
     if title:
         ax.set_title(title, fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save(fig, out)
 
 
 # ---- results browser (fsi_knot.browse) --------------------------------------------------------------
@@ -119,11 +121,7 @@ def fidelity_curves(series: Sequence[Mapping], out: str | Path, reduced: Mapping
     ax.legend(fontsize=8, loc="best")
     if title:
         ax.set_title(title, fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save(fig, out)
 
 
 def _levels(v: np.ndarray, n: int = 21) -> np.ndarray:
@@ -220,8 +218,4 @@ def membrane_maps(points: np.ndarray, cells: np.ndarray, zeta: np.ndarray, q: np
     axes[1].set_title(qtitle, fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save(fig, out)

@@ -137,17 +137,22 @@ def scene_from_dict(data: Mapping[str, Any], source: str = "", default_name: str
     return scene
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file. Raises `InputError` with the field name on bad input."""
+def read_toml(path: str | Path, what: str = "scene") -> tuple[dict, str]:
+    """(parsed mapping, text) of a TOML file; `InputError` if it is missing or malformed."""
     p = Path(path)
     if not p.is_file():
-        raise InputError(f"scene file {str(p)!r} does not exist")
+        raise InputError(f"{what} file {str(p)!r} does not exist")
     text = p.read_text()
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{p}: not valid TOML: {exc}") from None
-    return scene_from_dict(data, source=text, default_name=p.stem)
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file. Raises `InputError` with the field name on bad input."""
+    data, text = read_toml(path, "scene")
+    return scene_from_dict(data, source=text, default_name=Path(path).stem)
 
 
 def scene_to_toml(scene: Scene) -> str:

@@ -45,7 +45,7 @@ from . import store
 from . import units as U
 from .errors import InputError
 from .params import FIDELITIES
-from .scene import Scene, load_scene, scene_from_dict, scene_to_toml
+from .scene import Scene, load_scene, read_toml, scene_from_dict, scene_to_toml
 
 log = logging.getLogger(__name__)
 
@@ -144,13 +144,7 @@ def _grid_dim(key: str):
 def load_study(path: str | Path) -> Study:
     """Read and fully validate a study: every run's scene is built now, before any work."""
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"study file {str(p)!r} does not exist")
-    text = p.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{p}: not valid TOML: {exc}") from None
+    data, text = read_toml(p, "study")
     for key in data:
         if key not in ("study", "pressure", "numerics", "grid"):
             raise InputError(f"unknown key {key!r} in study {p.name}; allowed: study, pressure, numerics, grid")

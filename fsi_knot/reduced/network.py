@@ -179,28 +179,25 @@ class KnotNetwork:
                 break
         return lo
 
-    def transmural(self, Q) -> np.ndarray:
-        """Transmural pressure dp_m (Pa) of each unit's junction, shape (n_units, len(Q))."""
+    def _per_unit(self, Q, which: int) -> np.ndarray:
+        """Per-unit quantity ``which`` (1: dp_m, 2: R_j) of `_evaluate`, shape (n_units, len(Q))."""
         Q = np.atleast_1d(np.asarray(Q, dtype=float))
         out = np.zeros((self.knot.n_units, Q.size))
         for d in (+1, -1):
             m = np.sign(Q) == d
             if np.any(m):
-                _, dpm, _ = self._evaluate(np.abs(Q[m]), d)
-                for u, v in dpm.items():
+                for u, v in self._evaluate(np.abs(Q[m]), d)[which].items():
                     out[u, m] = v
         return out
 
+    def transmural(self, Q) -> np.ndarray:
+        """Transmural pressure dp_m (Pa) of each unit's junction, shape (n_units, len(Q))."""
+        return self._per_unit(Q, 1)
+
     def junction_resistances(self, Q) -> np.ndarray:
         """Junction resistance R_j (Pa s/m^3) of each unit, shape (n_units, len(Q))."""
+        out = self._per_unit(Q, 2)
         Q = np.atleast_1d(np.asarray(Q, dtype=float))
-        out = np.zeros((self.knot.n_units, Q.size))
-        for d in (+1, -1):
-            m = np.sign(Q) == d
-            if np.any(m):
-                _, _, Rj = self._evaluate(np.abs(Q[m]), d)
-                for u, v in Rj.items():
-                    out[u, m] = v
         out[:, Q == 0] = [[j.R1] for j in sorted(self._dir[+1].junctions, key=lambda j: j.unit)]
         return out
 
