@@ -7,12 +7,17 @@ Importing it on a machine without the FEniCSx stack raises one clear `MissingDep
 from __future__ import annotations
 
 import logging
+import sys
 
 import numpy as np
 
 from .errors import missing
 
 try:  # the Debian FEniCSx stack; not pip-installable here
+    import petsc4py
+    if "petsc4py.PETSc" not in sys.modules:
+        # PETSc's own signal handlers turn a closed pipe (`fsi-knot ... | head`) into an MPI abort
+        petsc4py.init(["fsi-knot", "-no_signal_handler"])
     import dolfinx
     import dolfinx.fem
     import dolfinx.fem.petsc

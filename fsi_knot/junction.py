@@ -263,9 +263,12 @@ class CoupledJunction:
         if len(pts) == 1:
             d1, z1 = pts[0]
             return self.bounds.project(z1 * s / np.cbrt(abs(d1)))
-        (d1, z1), (d2, z2) = pts[0], pts[1]
+        (d1, z1), (d2, z2) = pts[0], pts[1]          # nearest and second nearest
         s1, s2 = np.cbrt(abs(d1)), np.cbrt(abs(d2))
-        return self.bounds.project(z1 + (z1 - z2) * (s - s1) / (s2 - s1 if s2 != s1 else 1.0) if s1 != s2 else z1)
+        if s1 == s2:
+            return self.bounds.project(z1)
+        # linear in s = |dp|^(1/3) (the tension-dominated scaling zeta ~ dp^(1/3))
+        return self.bounds.project(z1 + (z1 - z2) / (s1 - s2) * (s - s1))
 
     def solve(self, dp: float, callback=None) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point."""
