@@ -90,7 +90,7 @@ def choose_fidelity(scene: Scene, summary: dict | None = None, estimate: bool = 
     if ok:
         c = ok[0]
         reason = (f"cheapest rung with estimated |ΔQ|/Q = {c['error']:.2g} <= Q_tol = {tol:g}"
-                  + (f"; cheaper rungs miss it: " + ", ".join(f"{_rung_name(x['fidelity'], x['level'])} "
+                  + ("; cheaper rungs miss it: " + ", ".join(f"{_rung_name(x['fidelity'], x['level'])} "
                                                               f"{x['error']:.2g}" for x in cands[:cands.index(c)])
                      if cands.index(c) else ""))
     else:

@@ -25,7 +25,7 @@ import numpy as np
 from geometry.crossing import WINDOW, JunctionGeometry
 
 from .compat import MPI, dolfinx, function_space, ufl
-from .coupling import Bounds, CouplingOptions, IterationRecord, make_accelerator, solve_fixed_point
+from .coupling import Bounds, CouplingOptions, make_accelerator, solve_fixed_point
 from .errors import InputError
 from .fluid.lubrication import ChannelReynolds
 from .fluid.motion import column_displacement
@@ -33,7 +33,6 @@ from .fluid.stokes import ChannelStokes, StokesOptions
 from .lumped import JunctionNetwork, PortPressures
 from .membrane.solver import MembraneSolver, channel_depth
 from .mesh import load_footprint, load_junction, load_window
-from .params import Numerics
 from .scene import Scene
 from .transfer import PointEvaluator, match_points
 

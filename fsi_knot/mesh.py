@@ -23,7 +23,7 @@ from geometry import crossing as gc
 from geometry import footprint as gf
 
 from . import compat
-from .compat import MPI, dolfinx, mesh_from_arrays
+from .compat import MPI, mesh_from_arrays
 
 __all__ = ["ChannelMesh", "JunctionMesh", "PlanarMesh", "load_junction", "load_window",
            "load_footprint", "transfer_facet_tags", "channel_facet_tags"]

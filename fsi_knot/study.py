@@ -32,7 +32,6 @@ import itertools
 import json
 import logging
 import math
-import os
 import time
 import tomllib
 from dataclasses import dataclass, field

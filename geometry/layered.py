@@ -53,7 +53,6 @@ def extrude(footprint: TaggedMesh, geom: JunctionGeometry, n_layers: int) -> Tag
     3D facet tags (window, ports, walls).
     """
     fp_pts, tris, tvals = footprint.points, footprint.cells, footprint.cell_values
-    n2 = len(fp_pts)
     # node keys: layer-0 nodes are shared by both channels (y = 0), others per channel
     key_to_id: dict[tuple, int] = {}
     coords: list[tuple[float, float, float]] = []

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fsi_knot.params import Device, Fluid, Reduced
-from fsi_knot.reduced.knots import TABLE1, Knot, enumerate_knots
+from fsi_knot.reduced.knots import TABLE1, enumerate_knots
 from fsi_knot.reduced.laws import f_conforming, f_rectangular
 from fsi_knot.reduced.network import KnotNetwork, reduced_curve
 

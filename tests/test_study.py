@@ -4,13 +4,11 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
 import pytest
 
-from fsi_knot.errors import InputError
 from fsi_knot.study import POINT_FIELDS, load_study, run_status, run_study
 
 STUDIES = os.path.join(os.path.dirname(__file__), "..", "studies")

@@ -19,7 +19,7 @@ import numpy as np
 from geometry.crossing import LOWER_INLET, LOWER_OUTLET, UPPER_INLET, UPPER_OUTLET, WINDOW
 from geometry.footprint import LOWER_ARMS, UPPER_ARMS
 
-from ..compat import MPI, PETSc, create_submesh, dolfinx, function_space, ufl
+from ..compat import MPI, create_submesh, dolfinx, function_space, ufl
 from ..mesh import transfer_facet_tags
 from ..params import Channel
 from . import forms

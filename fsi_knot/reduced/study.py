@@ -4,11 +4,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import numpy as np
-
 from .. import store
 from ..scene import Scene, scene_to_toml
-from .knots import TABLE1, Knot
+from .knots import TABLE1
 from .network import KnotNetwork, ReducedCurve, reduced_curve
 
 log = logging.getLogger(__name__)
