@@ -182,11 +182,12 @@ class PointResult:
     max_slope: float = math.nan
     contact_fraction: float = math.nan
     message: str = ""
+    substeps: int = 0                   # intermediate pressures solved first (a retry after failure)
     history: list = field(default_factory=list)   # IterationRecord per coupling iteration
 
     SCALARS = ("dp", "Q", "dp_m_mean", "zeta_max", "zeta_center", "R_upper", "R_lower", "coupling_iterations",
                "converged", "wall_time", "min_jacobian", "min_gap_ratio", "membrane_newton", "max_strain",
-               "max_slope", "contact_fraction")
+               "max_slope", "contact_fraction", "substeps")
 
     def as_dict(self, history: bool = True) -> dict:
         d = {k: getattr(self, k) for k in self.SCALARS}
@@ -270,10 +271,49 @@ class CoupledJunction:
         return self.bounds.project(z1 + (z1 - z2) / (s1 - s2) * (s - s1))
 
     def solve(self, dp: float, callback=None) -> PointResult:
-        """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point."""
-        t0 = time.perf_counter()
+        """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
+
+        A point that fails from the predictor is retried by continuation: ``4**k`` pressure
+        sub-steps (k = 1..numerics.substeps, geometric in |dp|) from the nearest converged point of
+        the same sign, each sub-step warm-starting the next. The result says how many it took.
+        """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
+        t0 = time.perf_counter()
+        first = self._solve_point(dp, callback)
+        if first.converged or dp == 0 or self.scene.numerics.substeps == 0:
+            return first
+        done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
+        a = max(done, default=0.0)
+        notes = []
+        for k in range(1, self.scene.numerics.substeps + 1):
+            n = 4 ** k
+            # geometric from the anchor (or from |dp|/1e3, where the response is near linear)
+            stages = (np.geomspace(a, abs(dp), n + 1)[1:] if a > 1e-3 * abs(dp)
+                      else np.geomspace(1e-3 * abs(dp), abs(dp), n)) * np.sign(dp)
+            self.accelerator = make_accelerator(self.options)      # drop the failed attempt's history
+            log.info("dp = %g Pa: retrying with %d pressure sub-steps from %g Pa", dp, n, a * np.sign(dp))
+            for stage in stages[:-1]:
+                r = self._solve_point(float(stage))
+                if not r.converged:
+                    notes.append(f"{n} sub-steps failed at {stage:.4g} Pa")
+                    break
+            else:
+                r = self._solve_point(dp, callback)
+                if r.converged:
+                    r.substeps = n - 1
+                    r.message = f"converged after {n - 1} pressure sub-steps (first attempt: {first.message})"
+                    r.wall_time = time.perf_counter() - t0
+                    log.info("dp = %g Pa: %s", dp, r.message)
+                    return r
+                notes.append(f"{n} sub-steps: final point {r.message}")
+        first.message += "; retries: " + "; ".join(notes)
+        first.wall_time = time.perf_counter() - t0
+        return first
+
+    def _solve_point(self, dp: float, callback=None) -> PointResult:
+        """One attempt at ``dp`` from the predictor."""
+        t0 = time.perf_counter()
         out = PointResult(dp=float(dp))
         x0 = self._predict(dp)
         scale = 1e-12 * max(self.scene.device.upper.height, self.scene.device.lower.height)

@@ -370,10 +370,11 @@ def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choi
                 if new:
                     old = json.loads(f[spec.path].attrs.get("warnings", "[]") or "[]")
                     f[spec.path].attrs["warnings"] = json.dumps(old + new)
-                if not r.converged:   # why a point failed, by point index
-                    fails = json.loads(f[spec.path].attrs.get("failures", "{}") or "{}")
-                    fails[str(int(f[spec.path].attrs["n_done"]) - 1)] = r.message
-                    f[spec.path].attrs["failures"] = json.dumps(fails)
+                if not r.converged or r.substeps:   # why a point failed / needed sub-steps, by index
+                    key = "failures" if not r.converged else "notes"
+                    d = json.loads(f[spec.path].attrs.get(key, "{}") or "{}")
+                    d[str(int(f[spec.path].attrs["n_done"]) - 1)] = r.message
+                    f[spec.path].attrs[key] = json.dumps(d)
         done += 1
         tick(1, spec, r)
     if root:

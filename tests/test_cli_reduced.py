@@ -29,6 +29,14 @@ def test_rectangular_limit_is_null_in_json(capsys):
     assert d["Q_limit"] is None and d["dp"] == [1e3, 4e4]
 
 
+def test_negative_pressures_with_units_are_values(capsys):
+    """`--dp -10kPa` is a reverse-flow pressure, not an unknown option."""
+    assert main(["reduced", "[12]", "--json", "--dp", "-10kPa", "-1e3", "-.5kPa", "20 kPa"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["dp"] == [-1e4, -1e3, -500.0, 2e4]
+    assert d["Q"][0] < d["Q"][1] < d["Q"][2] < 0 < d["Q"][3]
+
+
 def test_knots_json():
     r = run("knots", "4", "--json")
     d = json.loads(r.stdout)

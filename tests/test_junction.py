@@ -120,11 +120,22 @@ def test_lubrication_tends_to_stokes_in_thin_channels():
 
 
 def test_failed_point_is_recorded_not_raised():
-    j = CoupledJunction(scene(max_iterations=1))
+    j = CoupledJunction(scene(max_iterations=1, substeps=0))
     r = j.solve(20e3)
     assert not r.converged and r.coupling_iterations == 1 and len(r.history) == 1
     assert "not converged" in r.message
     assert j.solve(0.0).converged            # the junction is still usable
+
+
+def test_failed_point_is_retried_by_pressure_substeps():
+    """A cold start at 40 kPa needs 10 iterations; capped at 8 it fails, then 4 sub-steps recover it."""
+    ref = CoupledJunction(scene(max_iterations=100, substeps=0)).solve(40e3)
+    assert ref.converged and ref.coupling_iterations > 8
+    r = CoupledJunction(scene(max_iterations=8)).solve(40e3)
+    assert r.converged and r.substeps == 3 and "sub-steps" in r.message
+    assert r.Q == pytest.approx(ref.Q, rel=1e-5)
+    off = CoupledJunction(scene(max_iterations=8, substeps=0)).solve(40e3)
+    assert not off.converged and off.substeps == 0
 
 
 def test_solve_cli_json(tmp_path):

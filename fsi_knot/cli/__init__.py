@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 
 from .. import __version__
@@ -32,8 +33,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 
+_NEGATIVE = re.compile(r"^-\.?\d")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    # negative quantities with units ("-10kPa") are values, not options: argparse only knows bare
+    # negative numbers, so protect them with a leading space (value parsers strip it)
+    argv = [" " + a if _NEGATIVE.match(a) else a for a in (sys.argv[1:] if argv is None else argv)]
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)

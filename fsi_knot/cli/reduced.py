@@ -16,6 +16,7 @@ ML_MIN = "ml/min"
 
 
 def _pressure_arg(text: str) -> float:
+    text = text.strip()
     try:
         return float(text)
     except ValueError:

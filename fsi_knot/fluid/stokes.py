@@ -15,6 +15,8 @@ coordinates. Linear solvers:
 """
 from __future__ import annotations
 
+import dataclasses
+import logging
 import time
 from dataclasses import dataclass
 
@@ -24,6 +26,7 @@ from ..compat import MPI, PETSc, dolfinx, mixed_space, ufl
 from ..errors import InputError
 from . import forms
 
+log = logging.getLogger(__name__)
 SOLVERS = ("auto", "reuse", "mumps", "iterative")
 # `auto`: direct (LU reuse) below this many dofs per channel, iterative above. Measured on the
 # layered conforming channel at level 2 (291k dofs): MUMPS LU 7.4 GB resident vs 2.0 GB iterative;
@@ -95,7 +98,6 @@ class ChannelStokes:
         self.comm = mesh.comm
         self.W = mixed_space(mesh, ("Lagrange", 2, mesh.geometry.dim), ("Lagrange", 1, None))
         if self.opt.solver == "auto":
-            import dataclasses
             self.opt = dataclasses.replace(self.opt, solver="reuse" if self.num_dofs <= DIRECT_LIMIT else "iterative")
         V, _ = self.W.sub(0).collapse()
         fdim = mesh.topology.dim - 1
@@ -235,7 +237,15 @@ class ChannelStokes:
             self._ksp.solve(self.b, x)
             iterations = self._ksp.getIterationNumber()
             if self._ksp.getConvergedReason() <= 0:
-                raise RuntimeError(f"Stokes iterative solver did not converge (reason {self._ksp.getConvergedReason()})")
+                # e.g. contact squeezes layers to a few % of the depth and AMG stalls: fall back to
+                # LU reuse for the rest of this channel's life (memory permitting), loudly
+                log.warning("Stokes iterative solver did not converge (reason %d after %d iterations, %d dofs): "
+                            "switching this channel to LU", self._ksp.getConvergedReason(), iterations, self.num_dofs)
+                self._ksp.destroy()
+                self._ksp, self._P = None, None
+                self.opt = dataclasses.replace(self.opt, solver="reuse")
+                self._dirty = True
+                return self.solve()
         if self.opt.solver != "mumps" and self._ksp.getConvergedReason() <= 0:
             raise RuntimeError(f"Stokes solver failed (reason {self._ksp.getConvergedReason()})")
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
