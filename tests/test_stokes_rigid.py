@@ -76,3 +76,15 @@ def test_iterative_solver_matches_direct():
     m = channel_errors("rectangular", 0, "mumps")
     for side in ("upper", "lower"):
         assert d[side][0].R == pytest.approx(m[side][0].R, rel=1e-7)
+
+
+def test_stalled_iterative_solve_falls_back_to_lu(rect1, caplog):
+    """An iterative solve that does not converge switches that channel to LU, loudly, same answer."""
+    g = JunctionGeometry(upper_shape="rectangular", lower_shape="rectangular", level=0)
+    ch = load_junction(g, layered=True).channel("upper")
+    cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA,
+                       StokesOptions(solver="iterative", max_it=2))
+    with caplog.at_level("WARNING"):
+        r = cs.solve()
+    assert "switching this channel to LU" in caplog.text and cs.opt.solver == "reuse"
+    assert r.R == pytest.approx(rect1["upper"][0].R, rel=1e-9)
