@@ -92,7 +92,8 @@ tradeoff: setup
 extremes: setup
 	@mkdir -p $(RESULTS)
 	$(MPIRUN) $(FSI) study studies/extremes.toml -o $(RESULTS)/extremes.h5 $(STUDY_FLAGS)
-	$(PY) scripts/extremes.py $(RESULTS)/extremes.h5
+	$(MPIRUN) $(FSI) study studies/extremes_stokes.toml -o $(RESULTS)/extremes_stokes.h5 $(STUDY_FLAGS)
+	$(PY) scripts/extremes.py $(RESULTS)/extremes.h5 $(RESULTS)/extremes_stokes.h5
 
 bench: setup
 	cd bench && ../$(PY) bench_reduced.py

@@ -37,6 +37,10 @@ class CouplingOptions:
     reuse : IQN-ILS: number of previous pressure points whose history is kept.
     filter_eps : IQN-ILS QR filter: drop columns with |R_ii| < filter_eps * |R|_max.
     max_columns : IQN-ILS: cap on stored columns (oldest dropped first).
+    stall_window : stop early (not converged, "stagnated") when the best residual of the last
+        ``stall_window`` iterations is no better than 0.8 x the best before them; 0 disables.
+        Converging iterations gain far more than 20 % per window; a residual floor (e.g. a
+        contact set that keeps switching) gains nothing, so this only saves futile work.
     """
 
     method: str = "iqn-ils"
@@ -46,6 +50,7 @@ class CouplingOptions:
     reuse: int = 8
     filter_eps: float = 1e-10
     max_columns: int = 40
+    stall_window: int = 15
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -211,6 +216,14 @@ def solve_fixed_point(G: Callable[[np.ndarray], tuple[np.ndarray, float, object]
             callback(rec)
         if res < options.tol and (dq < options.tol or res < 1e-2 * options.tol):
             return FixedPointResult(x_tilde, True, k, history, out, "converged")
+        w = options.stall_window
+        if w and k >= 2 * w:
+            recent = min(h.residual for h in history[-w:])
+            before = min(h.residual for h in history[:-w])
+            if recent > 0.8 * before:
+                return FixedPointResult(x_tilde, False, k, history, out,
+                                        f"stagnated at residual {recent:.2e} after {k} iterations "
+                                        f"(no 20 % gain in the last {w})")
         Q_prev = Q
         x = bounds.project(accelerator.update(x, x_tilde))
     return FixedPointResult(x_tilde, False, options.max_iterations, history, out,

@@ -97,3 +97,28 @@ def test_non_finite_output_is_reported_not_raised():
 def test_bad_options(kw, field):
     with pytest.raises(InputError, match=field):
         CouplingOptions(**kw)
+
+
+def test_a_residual_floor_stops_early_as_stagnated():
+    """A map whose output keeps switching (like a chattering contact set) cannot meet the
+    tolerance: the iteration gives up once a window brings no gain, with a message."""
+    calls = [0]
+
+    def G(x):
+        calls[0] += 1
+        out = 0.5 * x + 1.0 + 1e-3 * (-1) ** calls[0]
+        return out, float(out.sum()), None
+    opt = CouplingOptions(method="constant", omega=1.0, tol=1e-10, max_iterations=500)
+    res = solve_fixed_point(G, np.zeros(4), make_accelerator(opt), opt)
+    assert not res.converged and "stagnated" in res.message and res.iterations < 60
+    off = dict(method="constant", omega=1.0, tol=1e-10, max_iterations=100, stall_window=0)
+    opt0 = CouplingOptions(**off)
+    assert solve_fixed_point(G, np.zeros(4), make_accelerator(opt0), opt0).iterations == 100
+
+
+def test_slow_but_steady_convergence_is_not_called_stagnation():
+    """Contraction 0.95 per iteration: slow, but each 15-iteration window gains 54 %."""
+    G = lambda x: (0.95 * x + 0.05, float(x.sum()), None)
+    opt = CouplingOptions(method="constant", omega=1.0, tol=1e-8, max_iterations=1000)
+    res = solve_fixed_point(G, np.zeros(3), make_accelerator(opt), opt)
+    assert res.converged and np.allclose(res.x, 1.0, atol=1e-6) and res.iterations > 300
