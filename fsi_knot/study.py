@@ -222,11 +222,14 @@ def load_study(path: str | Path) -> Study:
 # HDF5 writing, one point at a time
 # ------------------------------------------------------------------------------------------------
 def _create_run_group(f: h5py.File, spec: RunSpec, fields_mesh=None) -> h5py.Group:
+    new = spec.path not in f
     g = f.require_group(spec.path)
-    store.set_attrs(g, {"scene": spec.scene.source, "scene_name": spec.scene.name, "scene_id": spec.scene_id,
-                        "knot": spec.scene.knot, "fidelity": spec.fidelity, "level": spec.level,
-                        "grid": spec.grid, "status": "running", "n_points": len(spec.dp), "n_done": 0,
-                        "provenance": store.provenance()})
+    if new:           # a resumed run keeps its n_done (and the provenance of its first points)
+        store.set_attrs(g, {"scene": spec.scene.source, "scene_name": spec.scene.name, "scene_id": spec.scene_id,
+                            "knot": spec.scene.knot, "fidelity": spec.fidelity, "level": spec.level,
+                            "grid": spec.grid, "n_points": len(spec.dp), "n_done": 0,
+                            "provenance": store.provenance()})
+    g.attrs["status"] = "running"
     for name in POINT_FIELDS:
         if name not in g:
             dt = np.int8 if name == "converged" else (np.int32 if name in ("coupling_iterations", "membrane_newton")

@@ -116,13 +116,18 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path):
     r = subprocess.run([*FSI, "study", str(p), "-o", str(part), "--resume", "--no-progress"], capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr
+    # only what was missing is computed: the points after n_done of the interrupted run(s)
+    remaining = sum(9 - n for path, (s, n) in st.items() if s != "done") + 9 * (len(runs_of(full)) - len(st))
+    assert f"({remaining} points computed now" in r.stdout, (remaining, r.stdout)
     a, b = runs_of(part), runs_of(full)
     assert a.keys() == b.keys()
     for name in b:
         assert a[name]["_n"] == b[name]["_n"] == 9 and a[name]["_status"] == "done"
         assert a[name]["_hist"] == b[name]["_hist"]                   # no duplicated or lost points
         assert np.array_equal(a[name]["dp"], b[name]["dp"])
-        assert np.allclose(a[name]["Q"], b[name]["Q"], rtol=1e-8, atol=0)
+        # the resumed points start without the IQN-ILS history of the lost process (the predictor
+        # is restored from the stored deflections): equal within the coupling tolerance 1e-6
+        assert np.allclose(a[name]["Q"], b[name]["Q"], rtol=1e-5, atol=0)
     # resuming a finished study does nothing
     assert run_study(load_study(p), part, resume=True, progress=False) == {}
 
