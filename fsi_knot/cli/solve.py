@@ -91,6 +91,8 @@ def cmd_solve(args) -> int:
         print(f"scene {scene.name}: {scene.numerics.fidelity} level {scene.numerics.level}, "
               f"{junction.fluid.num_dofs} fluid + {junction.membrane.num_dofs} membrane dofs, "
               f"coupling {scene.numerics.coupling} (tol {scene.numerics.tol:g})")
+        if choice is not None:
+            print(f"auto fidelity ({choice.source}): {choice.reason}")
         rows = [[num(U.convert(p.dp, "kPa")), num(U.convert(p.Q, "ml/min")), num(U.convert(float(reduced.Q(p.dp)), "ml/min")),
                  num(U.convert(p.dp_m_mean, "kPa")), num(U.convert(p.zeta_max, "um")), f"{p.min_gap_ratio:.3f}",
                  f"{p.R_upper:.4g}", f"{p.R_lower:.4g}", p.coupling_iterations, "yes" if p.converged else "NO",
@@ -98,7 +100,7 @@ def cmd_solve(args) -> int:
         print(table(["dp [kPa]", "Q [ml/min]", "Q reduced", "dp_m [kPa]", "zeta_max [um]", "gap/h", "R_upper",
                      "R_lower", "iters", "conv", "time [s]"], rows))
         for p in points:
-            if not p.converged:
+            if not p.converged or p.substeps:
                 print(f"dp = {p.dp:g} Pa: {p.message}")
         if args.write_fields:
             print(f"fields written to {args.write_fields}/")
