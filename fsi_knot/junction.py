@@ -234,6 +234,7 @@ class CoupledJunction:
         self.accelerator = make_accelerator(self.options)
         self._area = dev.upper.width * dev.lower.width
         self._converged: list[tuple[float, np.ndarray]] = []   # (dp, zeta) of converged points
+        self._sign = 0.0          # flow direction of the last nonzero point (IQN history is per direction)
         self.fluid_solves = 0
         self.last_load = None      # transmural load (Function) of the last solved point
         self.setup_time = time.perf_counter() - t0
@@ -315,6 +316,10 @@ class CoupledJunction:
         """One attempt at ``dp`` from the predictor."""
         t0 = time.perf_counter()
         out = PointResult(dp=float(dp))
+        if dp != 0 and np.sign(dp) != self._sign:
+            if self._sign != 0:   # the other direction's secant history points the wrong way
+                self.accelerator = make_accelerator(self.options)
+            self._sign = float(np.sign(dp))
         x0 = self._predict(dp)
         scale = 1e-12 * max(self.scene.device.upper.height, self.scene.device.lower.height)
         try:

@@ -138,6 +138,18 @@ def test_failed_point_is_retried_by_pressure_substeps():
     assert not off.converged and off.substeps == 0
 
 
+def test_sweep_through_zero_starts_the_new_direction_afresh():
+    """After reverse-flow points, the first forward point must not inherit their IQN-ILS secant
+    history (it points the wrong way): it converges like a cold start, without sub-steps."""
+    cold = CoupledJunction(scene()).solve(20e3)
+    j = CoupledJunction(scene())
+    for dp in (-40e3, -20e3, 0.0):
+        assert j.solve(dp).converged
+    r = j.solve(20e3)
+    assert r.converged and r.substeps == 0 and r.coupling_iterations <= cold.coupling_iterations
+    assert r.Q == pytest.approx(cold.Q, rel=1e-5)
+
+
 def test_solve_cli_json(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text('name = "t"\n[numerics]\nfidelity = "lubrication"\nlevel = 0\n')
