@@ -10,7 +10,6 @@ a leading ``/``, e.g. ``runs/paper_conforming/k12/stokes_L0``.
 from __future__ import annotations
 
 import fnmatch
-import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -22,7 +21,7 @@ import numpy as np
 
 from . import units as U
 from .errors import InputError
-from .store import FORMAT
+from .store import FORMAT, json_attr
 
 #: columns of `run_table`: (name, source dataset, SI unit -> display unit, header)
 TABLE_COLUMNS = (
@@ -216,17 +215,6 @@ def _attr(g: h5py.Group, name: str, default=None):
     return v
 
 
-def _json_attr(g: h5py.Group, name: str) -> dict:
-    v = _attr(g, name, "")
-    if isinstance(v, dict):
-        return v
-    try:
-        d = json.loads(v) if v else {}
-    except (TypeError, ValueError):
-        return {}
-    return d if isinstance(d, dict) else {}
-
-
 def n_done_of(g: h5py.Group) -> int:
     """Points written (the ``n_done`` attribute, else the length of ``dp``)."""
     n = _attr(g, "n_done")
@@ -295,7 +283,7 @@ def run_record(g: h5py.Group) -> RunRecord:
                     scene_id=str(_attr(g, "scene_id", parts[1] if len(parts) > 3 else "")),
                     scene_name=str(_attr(g, "scene_name", _attr(g, "scene_id", parts[1] if len(parts) > 3 else ""))),
                     knot=str(_attr(g, "knot", "")), fidelity=fid, level=int(_attr(g, "level", -1)),
-                    grid=_json_attr(g, "grid"), status=str(_attr(g, "status", "")), n_done=n,
+                    grid=json_attr(g, "grid", {}), status=str(_attr(g, "status", "")), n_done=n,
                     n_points=int(_attr(g, "n_points", n)), failed=[int(i) for i in np.flatnonzero(~conv)])
     ok = np.flatnonzero(conv & np.isfinite(dp))
     if ok.size:
@@ -401,7 +389,7 @@ def file_info(f: h5py.File) -> dict:
     info = {"file": str(f.filename), "format": _attr(f, "format"), "format_version": _attr(f, "format_version"),
             "created": _attr(f, "created", ""),
             "study_name": _attr(f, "study_name", "") or _one_line(_attr(f, "study", "")),
-            "provenance": _json_attr(f, "provenance"), "calibration": []}
+            "provenance": json_attr(f, "provenance", {}), "calibration": []}
     cal = f.get("calibration")
     if isinstance(cal, h5py.Group):
         info["calibration"] = [f"calibration/{name}" for name in cal] or ["calibration"]

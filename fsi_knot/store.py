@@ -104,6 +104,19 @@ def set_attrs(group: h5py.Group, attrs: Mapping[str, Any]) -> None:
         group.attrs[k] = v
 
 
+def json_attr(group: h5py.Group, name: str, default: dict | list) -> dict | list:
+    """Read back an attribute that `set_attrs` wrote as JSON text; ``default`` (a dict or a list)
+    when it is missing, empty, unparsable, or of another type."""
+    v = group.attrs.get(name, "")
+    if isinstance(v, bytes):
+        v = v.decode()
+    try:
+        d = json.loads(v) if isinstance(v, str) and v else default
+    except ValueError:
+        return default
+    return d if isinstance(d, type(default)) else default
+
+
 def write_dataset(group: h5py.Group, name: str, data, units: str | None = None) -> h5py.Dataset:
     """(Re)write a dataset with its ``units`` attribute (default from `UNITS`)."""
     if name in group:

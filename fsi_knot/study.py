@@ -370,14 +370,14 @@ def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choi
         if root:
             with h5py.File(path, "a") as f:
                 _append_point(f[spec.path], r.as_dict(history=False), r.history, fields)
+                g = f[spec.path]
                 if new:
-                    old = json.loads(f[spec.path].attrs.get("warnings", "[]") or "[]")
-                    f[spec.path].attrs["warnings"] = json.dumps(old + new)
+                    g.attrs["warnings"] = json.dumps(store.json_attr(g, "warnings", []) + new)
                 if not r.converged or r.substeps:   # why a point failed / needed sub-steps, by index
                     key = "failures" if not r.converged else "notes"
-                    d = json.loads(f[spec.path].attrs.get(key, "{}") or "{}")
-                    d[str(int(f[spec.path].attrs["n_done"]) - 1)] = r.message
-                    f[spec.path].attrs[key] = json.dumps(d)
+                    d = store.json_attr(g, key, {})
+                    d[str(int(g.attrs["n_done"]) - 1)] = r.message
+                    g.attrs[key] = json.dumps(d)
         done += 1
         tick(1, spec, r)
     if root:

@@ -4,7 +4,6 @@ Reads one or more study files (lubrication on the full grid, Stokes on its corne
 table to ``--out`` as well as stdout.
 """
 import argparse
-import json
 import tomllib
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import h5py
 import numpy as np
 
 from fsi_knot.cli.common import table
+from fsi_knot.store import json_attr
 
 ap = argparse.ArgumentParser()
 ap.add_argument("h5", nargs="+")
@@ -28,7 +28,7 @@ def visit(name, g):
     conv = np.asarray(g["converged"][:n], bool)
     final = np.array([g[f"history/p{i:04d}/residual"][-1] if f"history/p{i:04d}" in g else np.nan
                       for i in range(n)])
-    run_notes = json.loads(g.attrs.get("notes", "{}") or "{}")
+    run_notes = json_attr(g, "notes", {})
     sc = tomllib.loads(g.attrs["scene"])
     m = sc["membrane"]
     its = np.asarray(g["coupling_iterations"][:n])
@@ -41,7 +41,7 @@ def visit(name, g):
     totals["points"] += n
     totals["converged"] += int(conv.sum())
     totals["substepped"] += len(run_notes)
-    for k, msg in json.loads(g.attrs.get("failures", "{}") or "{}").items():
+    for k, msg in json_attr(g, "failures", {}).items():
         failures.append(f"{name} point {k} (dp = {g['dp'][int(k)]:.4g} Pa): {msg}")
     for k, msg in run_notes.items():
         notes.append(f"{name} point {k} (dp = {g['dp'][int(k)]:.4g} Pa): {msg}")
