@@ -211,6 +211,21 @@ class ChannelStokes:
         self._assemble()
         x = self.w.vector
         iterations, factorized = 0, False
+        if self.opt.solver == "iterative":
+            if self._ksp is None:     # Schur fieldsplit works on the operator itself
+                self._ksp = self._new_ksp(self.A, "iterative")
+                self._ksp.setInitialGuessNonzero(True)   # the previous geometry's solution
+            self._ksp.solve(self.b, x)
+            iterations = self._ksp.getIterationNumber()
+            if self._ksp.getConvergedReason() <= 0:
+                # e.g. contact squeezes layers to a few % of the depth and AMG stalls: fall back to
+                # LU reuse (below, on the same assembled system) for the rest of this channel's
+                # life (memory permitting), loudly
+                log.warning("Stokes iterative solver did not converge (reason %d after %d iterations, %d dofs): "
+                            "switching this channel to LU", self._ksp.getConvergedReason(), iterations, self.num_dofs)
+                self._ksp.destroy()
+                self._ksp = None
+                self.opt = dataclasses.replace(self.opt, solver="reuse")
         if self.opt.solver == "mumps":
             if self._ksp is None:
                 self._ksp = self._new_ksp(self.A, "lu")
@@ -230,22 +245,6 @@ class ChannelStokes:
                 factorized = True
                 self._ksp.solve(self.b, x)
                 iterations += self._ksp.getIterationNumber()
-        else:
-            if self._ksp is None:     # Schur fieldsplit works on the operator itself
-                self._ksp = self._new_ksp(self.A, "iterative")
-                self._ksp.setInitialGuessNonzero(True)   # the previous geometry's solution
-            self._ksp.solve(self.b, x)
-            iterations = self._ksp.getIterationNumber()
-            if self._ksp.getConvergedReason() <= 0:
-                # e.g. contact squeezes layers to a few % of the depth and AMG stalls: fall back to
-                # LU reuse for the rest of this channel's life (memory permitting), loudly
-                log.warning("Stokes iterative solver did not converge (reason %d after %d iterations, %d dofs): "
-                            "switching this channel to LU", self._ksp.getConvergedReason(), iterations, self.num_dofs)
-                self._ksp.destroy()
-                self._ksp, self._P = None, None
-                self.opt = dataclasses.replace(self.opt, solver="reuse")
-                self._dirty = True
-                return self.solve()
         if self.opt.solver != "mumps" and self._ksp.getConvergedReason() <= 0:
             raise RuntimeError(f"Stokes solver failed (reason {self._ksp.getConvergedReason()})")
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
