@@ -34,16 +34,26 @@ SOLVERS = ("auto", "reuse", "mumps", "iterative")
 DIRECT_LIMIT = 150_000
 
 # Default PETSc options of the `iterative` solver (prefix -stokes_): Schur-complement fieldsplit,
-# GAMG on the velocity block, and S ~ B diag(A)^-1 B^T ("selfp", which follows the thin-gap
-# anisotropy; the pressure mass matrix stalls in thin channels) with BoomerAMG. Measured on a
-# 48k-dof duct: 45 FGMRES iterations; hypre on the velocity block took 35 iterations but 3x longer.
+# S ~ B diag(A)^-1 B^T ("selfp", which follows the thin-gap anisotropy), BoomerAMG on both blocks
+# (HMIS coarsening, ext+i interpolation: 5/6 CG iterations to 1e-8 on the velocity block alone at
+# levels 0/1, where GAMG needs 14/23). Measured on the rectangular lower channel, levels 0/1/2
+# (34k/112k/340k dofs): 27/41/57 FGMRES iterations, 0.8/7.1/36 s (GAMG on the velocity block:
+# 37/60/216 iterations, 1.3/8.5/95 s). The remaining growth (x1.4 per level) is selfp's: with
+# exact block solves it needs 26/40 iterations at levels 0/1 (its condition number against the
+# true Schur complement, 9.3 at level 0, widens as (depth/h)^2). README "Performance" has more.
 ITERATIVE_OPTIONS = {
     "ksp_type": "fgmres", "ksp_gmres_restart": "200",
     "pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "upper",
     "pc_fieldsplit_schur_precondition": "selfp",
-    "fieldsplit_u_ksp_type": "preonly", "fieldsplit_u_pc_type": "gamg",
+    "fieldsplit_u_ksp_type": "preonly", "fieldsplit_u_pc_type": "hypre",
+    "fieldsplit_u_pc_hypre_boomeramg_strong_threshold": "0.7",
+    "fieldsplit_u_pc_hypre_boomeramg_coarsen_type": "HMIS",
+    "fieldsplit_u_pc_hypre_boomeramg_interp_type": "ext+i",
+    "fieldsplit_u_pc_hypre_boomeramg_P_max": "4",
     "fieldsplit_p_ksp_type": "preonly", "fieldsplit_p_pc_type": "hypre",
-    "fieldsplit_p_pc_hypre_type": "boomeramg",
+    "fieldsplit_p_pc_hypre_boomeramg_strong_threshold": "0.5",
+    "fieldsplit_p_pc_hypre_boomeramg_coarsen_type": "HMIS",
+    "fieldsplit_p_pc_hypre_boomeramg_interp_type": "ext+i",
 }
 
 

@@ -1,0 +1,180 @@
+"""Schur-complement preconditioners for the thin-channel Stokes block (issue 6 study).
+
+One unit solve of the lower channel per configuration; prints FGMRES iterations, time and the
+error against MUMPS. Used to choose ITERATIVE_OPTIONS (fsi_knot/fluid/stokes.py) and to
+document why the time exponent still exceeds 1.2 (README "Performance").
+
+Configurations (velocity block / Schur approximation):
+
+``prod``        the production ITERATIVE_OPTIONS (BoomerAMG / selfp + BoomerAMG)
+``gamg``        GAMG / selfp + BoomerAMG (the previous default)
+``selfp-lu``    LU / selfp + LU (exact block solves: isolates the Schur approximation)
+``mass-lu``     LU / eta^-1 M_p (the textbook choice)
+``tg-lu``       LU / thin-gap Cahouet-Chabard S^-1 ~ 2 alpha diag(selfp)^-1 + eta (H^2 K / 6)^-1
+``tg-gamg``     GAMG / the same;  ``tg-hypre``: BoomerAMG / the same (stalls; not understood)
+
+``--spectrum`` (level 0 only, dense): condition numbers of the Schur complement against
+selfp, the mass matrix and the thin-gap approximation.
+
+Usage: ``python stokes_preconditioners.py --level 1 --configs prod selfp-lu tg-lu``
+"""
+import argparse
+import json
+import time
+
+import numpy as np
+
+from fsi_knot.compat import PETSc, dolfinx, ufl
+from fsi_knot.fluid.stokes import ITERATIVE_OPTIONS, ChannelStokes, StokesOptions
+from fsi_knot.mesh import load_junction
+from geometry.crossing import WINDOW, JunctionGeometry
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--level", type=int, default=0)
+ap.add_argument("--shape", default="rectangular")
+ap.add_argument("--configs", nargs="+", default=["prod", "gamg", "selfp-lu", "tg-lu", "tg-gamg"])
+ap.add_argument("--spectrum", action="store_true")
+a = ap.parse_args()
+
+ETA = 0.9e-3
+ch = load_junction(JunctionGeometry(upper_shape=a.shape, lower_shape=a.shape, level=a.level), layered=True).lower
+cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA, StokesOptions(solver="mumps"))
+cs._assemble()
+A, b, W = cs.A, cs.b, cs.W
+y = ch.mesh.geometry.x[:, 1]
+H = float(y.max() - y.min())          # channel depth (m)
+iss = [PETSc.IS().createGeneral(np.sort(np.asarray(W.sub(k).collapse()[1], dtype=np.int32))) for k in (0, 1)]
+
+t0 = time.perf_counter()
+lu = PETSc.KSP().create()
+lu.setOperators(A)
+lu.setType("preonly")
+lu.getPC().setType("lu")
+lu.getPC().setFactorSolverType("mumps")
+x_ref = A.createVecRight()
+lu.solve(b, x_ref)
+lu.destroy()
+print(json.dumps({"level": a.level, "dofs": cs.num_dofs, "depth_m": H, "mumps_s": round(time.perf_counter() - t0, 2)}), flush=True)
+
+# pressure matrices: mass M, Laplacian K (Dirichlet at the ports), diag of selfp
+(u, p), (v, q) = ufl.TrialFunctions(W), ufl.TestFunctions(W)
+Q, _ = W.sub(1).collapse()
+ports = np.concatenate([ch.facet_tags.find(ch.inlet), ch.facet_tags.find(ch.outlet)]).astype(np.int32)
+pbc = dolfinx.fem.dirichletbc(dolfinx.fem.Function(Q), dolfinx.fem.locate_dofs_topological((W.sub(1), Q), 2, ports), W.sub(1))
+visc = ETA * ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx
+Pm = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(visc - p * q / ETA * ufl.dx), bcs=cs.bcs)
+Pm.assemble()                                    # [[A_uu, 0], [0, -M/eta]]
+Pk = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(visc + ufl.inner(ufl.grad(p), ufl.grad(q)) * ufl.dx), bcs=cs.bcs + [pbc])
+Pk.assemble()
+M, K = Pm.createSubMatrix(iss[1], iss[1]), Pk.createSubMatrix(iss[1], iss[1])
+M.scale(-ETA)                                    # pressure mass matrix
+Bt = A.createSubMatrix(iss[0], iss[1])
+dinv = A.createSubMatrix(iss[0], iss[0]).getDiagonal()
+dinv.reciprocal()
+Bt2 = Bt.copy()
+ai, aj, av = Bt2.getValuesCSR()
+Bt2.setValuesCSR(ai, aj, av ** 2)
+Bt2.assemble()
+d_selfp = M.createVecRight()
+Bt2.multTranspose(dinv, d_selfp)                 # diag(B diag(A)^-1 B^T)
+ml = M.createVecRight()
+one = M.createVecRight()
+one.set(1.0)
+M.mult(one, ml)                                  # lumped mass
+alpha = d_selfp.sum() / (ml.sum() / ETA)         # mean ratio diag(selfp) / (M_lumped / eta)
+
+
+class ThinGap:
+    """Shell PC: y = -[2 alpha diag(selfp)^-1 + eta (H^2 K / 6)^-1] x (S is negative definite)."""
+
+    def __init__(self, kind):
+        self.k = PETSc.PC().create()
+        self.k.setOperators(K)
+        self.k.setType(kind)
+        if kind == "lu":
+            self.k.setFactorSolverType("mumps")
+        self.k.setUp()
+        self.d = d_selfp.copy()
+        self.d.reciprocal()
+        self.d.scale(2.0 * alpha)
+        self.t = M.createVecRight()
+
+    def apply(self, pc, x, yv):
+        self.k.apply(x, self.t)
+        yv.pointwiseMult(self.d, x)
+        yv.axpy(ETA * 6.0 / H ** 2, self.t)
+        yv.scale(-1.0)
+
+
+LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+HYPRE_U = {k[len("fieldsplit_u_"):]: v for k, v in ITERATIVE_OPTIONS.items() if k.startswith("fieldsplit_u_")}
+CONFIGS = {   # (velocity options, Schur approximation, Schur options)
+    "prod": (HYPRE_U, "selfp", None),
+    "gamg": ({"ksp_type": "preonly", "pc_type": "gamg"}, "selfp", None),
+    "selfp-lu": (LU, "selfp", LU),
+    "mass-lu": (LU, "mass", LU),
+    "tg-lu": (LU, "thin-gap", "lu"),
+    "tg-gamg": ({"ksp_type": "preonly", "pc_type": "gamg"}, "thin-gap", "hypre"),
+    "tg-hypre": (HYPRE_U, "thin-gap", "hypre"),
+}
+for name in a.configs:
+    uopt, schur, sopt = CONFIGS[name]
+    pre = f"pcx_{name.replace('-', '_')}_"
+    opts = PETSc.Options()
+    for k, val in ITERATIVE_OPTIONS.items():
+        opts[pre + k] = val
+    opts[pre + "ksp_gmres_restart"] = "300"
+    opts[pre + "ksp_max_it"] = "600"
+    opts[pre + "ksp_rtol"] = "1e-10"
+    for k, val in uopt.items():
+        opts[pre + "fieldsplit_u_" + k] = val
+    if isinstance(sopt, dict):
+        for k, val in sopt.items():
+            opts[pre + "fieldsplit_p_" + k] = val
+    if schur != "selfp":
+        opts[pre + "pc_fieldsplit_schur_precondition"] = "a11"
+    ksp = PETSc.KSP().create()
+    ksp.setOptionsPrefix(pre)
+    ksp.setOperators(A, A if schur == "selfp" else Pm)
+    ksp.getPC().setType("fieldsplit")
+    ksp.getPC().setFieldSplitIS(("u", iss[0]), ("p", iss[1]))
+    ksp.setFromOptions()
+    t0 = time.perf_counter()
+    ksp.setUp()
+    if schur == "thin-gap":
+        spc = ksp.getPC().getFieldSplitSubKSP()[1].getPC()
+        spc.setType("python")
+        spc.setPythonContext(ThinGap(sopt))
+    x = A.createVecRight()
+    ksp.solve(b, x)
+    err = (x - x_ref).norm() / x_ref.norm()
+    print(json.dumps({"level": a.level, "config": name, "iterations": ksp.getIterationNumber(),
+                      "reason": ksp.getConvergedReason(), "time_s": round(time.perf_counter() - t0, 2),
+                      "error_vs_lu": float(f"{err:.2e}")}), flush=True)
+    ksp.destroy()
+
+if a.spectrum:
+    import scipy.linalg as sl
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spl
+
+    def csr(m):
+        i, j, val = m.getValuesCSR()
+        return sp.csr_matrix((val, j, i), shape=m.getSize())
+
+    Auu, B = csr(A.createSubMatrix(iss[0], iss[0])), csr(Bt)
+    S = B.T @ spl.splu(Auu.tocsc()).solve(B.toarray())
+    S = 0.5 * (S + S.T)                              # B A^-1 B^T (positive)
+    Sp = (B.T @ sp.diags(1.0 / Auu.diagonal()) @ B).toarray()
+    Md = csr(M).toarray()
+    thin = np.diag(2.0 * alpha / d_selfp.array) + ETA * 6.0 / H ** 2 * np.linalg.inv(csr(K).toarray())
+
+    def cond(Pinv):                                  # eigenvalues of Pinv S via Pinv = L L^T
+        L = np.linalg.cholesky(0.5 * (Pinv + Pinv.T))
+        ev = sl.eigh(L.T @ S @ L, eigvals_only=True)
+        return float(ev[-1] / ev[0])
+
+    print(json.dumps({"level": a.level, "pressure_dofs": S.shape[0],
+                      "cond_selfp": round(cond(np.linalg.inv(Sp)), 1),
+                      "cond_mass": round(cond(ETA * np.linalg.inv(Md)), 1),
+                      "cond_thin_gap": round(cond(thin), 1)}), flush=True)
