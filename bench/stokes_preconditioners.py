@@ -13,7 +13,9 @@ Configurations (velocity block / Schur approximation):
 ``tg-lu``       LU / thin-gap Cahouet-Chabard S^-1 ~ 2 alpha diag(selfp)^-1 + eta (H^2 K / 6)^-1
 ``tg-gamg``     GAMG / the same;  ``tg-hypre``: BoomerAMG / the same (stalls; not understood)
 
-``--spectrum`` (level 0 only, dense): condition numbers of the Schur complement against
+``--thin-weights D K SCALE`` reweights the thin-gap terms (the BoomerAMG stall also occurs with
+K = 0 and depends on SCALE: 0.1 converges in 328 iterations, 10 diverges), ``--petsc KEY=VALUE``
+adds PETSc options. ``--spectrum`` (level 0 only, dense): condition numbers of the Schur complement against
 selfp, the mass matrix and the thin-gap approximation.
 
 Usage: ``python stokes_preconditioners.py --level 1 --configs prod selfp-lu tg-lu``
@@ -34,6 +36,10 @@ ap.add_argument("--level", type=int, default=0)
 ap.add_argument("--shape", default="rectangular")
 ap.add_argument("--configs", nargs="+", default=["prod", "gamg", "selfp-lu", "tg-lu", "tg-gamg"])
 ap.add_argument("--spectrum", action="store_true")
+ap.add_argument("--thin-weights", type=float, nargs=3, default=[1.0, 1.0, 1.0], metavar=("D", "K", "SCALE"),
+                help="thin-gap S^-1 = SCALE (D * diag part + K * Laplacian part)")
+ap.add_argument("--petsc", nargs="*", default=[], metavar="KEY=VALUE",
+                help="extra PETSc options for every configuration, e.g. pc_fieldsplit_schur_fact_type=lower")
 a = ap.parse_args()
 
 ETA = 0.9e-3
@@ -100,10 +106,12 @@ class ThinGap:
         self.t = M.createVecRight()
 
     def apply(self, pc, x, yv):
+        wd, wk, scale = a.thin_weights
         self.k.apply(x, self.t)
         yv.pointwiseMult(self.d, x)
-        yv.axpy(ETA * 6.0 / H ** 2, self.t)
-        yv.scale(-1.0)
+        yv.scale(wd)
+        yv.axpy(wk * ETA * 6.0 / H ** 2, self.t)
+        yv.scale(-scale)
 
 
 LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
@@ -133,6 +141,9 @@ for name in a.configs:
             opts[pre + "fieldsplit_p_" + k] = val
     if schur != "selfp":
         opts[pre + "pc_fieldsplit_schur_precondition"] = "a11"
+    for kv in a.petsc:
+        key, _, val = kv.partition("=")
+        opts[pre + key] = val
     ksp = PETSc.KSP().create()
     ksp.setOptionsPrefix(pre)
     ksp.setOperators(A, A if schur == "selfp" else Pm)
