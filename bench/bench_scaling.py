@@ -3,7 +3,7 @@
 Fits time ~ dofs^p on the two largest levels of each solver. Target for the iterative solver:
 p <= 1.2 at the largest levels. (MUMPS is expected to grow faster: 3D sparse LU.)
 ``--solvers iterative --levels 1 2 3`` times the iterative solver alone up to level 3
-(~1M dofs, ~6 GB); non-default runs are stored under their own name.
+(1.15M dofs, 9.5 GB resident); non-default runs are stored under their own name.
 """
 import argparse
 
@@ -39,6 +39,6 @@ for solver in ("mumps", "iterative"):
         d, t = np.array([p["dofs"] for p in pts[-2:]]), np.array([p["time_s"] for p in pts[-2:]])
         res[f"{solver}_exponent"] = round(float(np.log(t[1] / t[0]) / np.log(d[1] / d[0])), 3)
 res["target_iterative_exponent_le_1.2"] = res.get("iterative_exponent", 9) <= 1.2
-tag = "" if (a.levels, a.iterative_levels, a.solvers) == ([0, 1, 2], None, ["mumps", "iterative"]) else \
-    "_" + "_".join(f"{s}{''.join(map(str, a.iterative_levels or a.levels if s == 'iterative' else a.levels))}" for s in a.solvers)
-report(f"scaling_{a.shape}{tag}", res)
+run_levels = {"mumps": a.levels, "iterative": a.iterative_levels or a.levels}
+tag = "".join(f"_{s}{''.join(map(str, run_levels[s]))}" for s in a.solvers)
+report(f"scaling_{a.shape}{'' if tag == '_mumps012_iterative012' else tag}", res)
