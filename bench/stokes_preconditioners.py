@@ -45,22 +45,17 @@ a = ap.parse_args()
 ETA = 0.9e-3
 ch = load_junction(JunctionGeometry(upper_shape=a.shape, lower_shape=a.shape, level=a.level), layered=True).lower
 cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA, StokesOptions(solver="mumps"))
-cs._assemble()
+t0 = time.perf_counter()
+cs.solve()                                       # MUMPS reference (assembles A, b)
+mumps_s = time.perf_counter() - t0
 A, b, W = cs.A, cs.b, cs.W
+x_ref = cs.w.vector.copy()
+cs._ksp.destroy()                                # free the LU factors before the experiments
+cs._ksp = None
 y = ch.mesh.geometry.x[:, 1]
 H = float(y.max() - y.min())          # channel depth (m)
-iss = [PETSc.IS().createGeneral(np.sort(np.asarray(W.sub(k).collapse()[1], dtype=np.int32))) for k in (0, 1)]
-
-t0 = time.perf_counter()
-lu = PETSc.KSP().create()
-lu.setOperators(A)
-lu.setType("preonly")
-lu.getPC().setType("lu")
-lu.getPC().setFactorSolverType("mumps")
-x_ref = A.createVecRight()
-lu.solve(b, x_ref)
-lu.destroy()
-print(json.dumps({"level": a.level, "dofs": cs.num_dofs, "depth_m": H, "mumps_s": round(time.perf_counter() - t0, 2)}), flush=True)
+iss = [s for _, s in cs.field_index_sets()]
+print(json.dumps({"level": a.level, "dofs": cs.num_dofs, "depth_m": H, "mumps_s": round(mumps_s, 2)}), flush=True)
 
 # pressure matrices: mass M, Laplacian K (Dirichlet at the ports), diag of selfp
 (u, p), (v, q) = ufl.TrialFunctions(W), ufl.TestFunctions(W)
@@ -148,7 +143,7 @@ for name in a.configs:
     ksp.setOptionsPrefix(pre)
     ksp.setOperators(A, A if schur == "selfp" else Pm)
     ksp.getPC().setType("fieldsplit")
-    ksp.getPC().setFieldSplitIS(("u", iss[0]), ("p", iss[1]))
+    ksp.getPC().setFieldSplitIS(*cs.field_index_sets())
     ksp.setFromOptions()
     t0 = time.perf_counter()
     ksp.setUp()

@@ -169,6 +169,17 @@ class ChannelStokes:
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         dolfinx.fem.petsc.set_bc(self.b, self.bcs)
 
+    def field_index_sets(self) -> list:
+        """[("u", IS), ("p", IS)]: the owned global rows of velocity and pressure in the operator."""
+        im = self.W.dofmap.index_map
+        off = im.local_range[0] * self.W.dofmap.index_map_bs
+        nown = im.size_local * self.W.dofmap.index_map_bs
+        splits = []
+        for name, sub in (("u", 0), ("p", 1)):
+            dofs = np.asarray(self.W.sub(sub).collapse()[1], dtype=np.int32)
+            splits.append((name, PETSc.IS().createGeneral(np.sort(dofs[dofs < nown]) + off, comm=self.comm)))
+        return splits
+
     def _new_ksp(self, P, kind: str):
         ksp = PETSc.KSP().create(self.comm)
         ksp.setOptionsPrefix("stokes_")     # PETSc options -stokes_... tune any of these
@@ -188,14 +199,7 @@ class ChannelStokes:
             # PETSc options -stokes_...
             ksp.setTolerances(rtol=self.opt.rtol, atol=0.0, max_it=self.opt.max_it)
             pc.setType("fieldsplit")
-            im = self.W.dofmap.index_map
-            off = im.local_range[0] * self.W.dofmap.index_map_bs
-            nown = im.size_local * self.W.dofmap.index_map_bs
-            splits = []
-            for name, sub in (("u", 0), ("p", 1)):
-                dofs = np.asarray(self.W.sub(sub).collapse()[1], dtype=np.int32)
-                splits.append((name, PETSc.IS().createGeneral(np.sort(dofs[dofs < nown]) + off, comm=self.comm)))
-            pc.setFieldSplitIS(*splits)
+            pc.setFieldSplitIS(*self.field_index_sets())
             opts = PETSc.Options()
             for k, v in ITERATIVE_OPTIONS.items():
                 if not opts.hasName("stokes_" + k):
