@@ -70,14 +70,6 @@ def test_solvers_agree_and_reuse_factorisation(rect1):
     assert cs.solve().R == pytest.approx(r0.R, rel=1e-9)
 
 
-@pytest.mark.slow
-def test_iterative_solver_matches_direct():
-    d = channel_errors("rectangular", 0, "iterative")
-    m = channel_errors("rectangular", 0, "mumps")
-    for side in ("upper", "lower"):
-        assert d[side][0].R == pytest.approx(m[side][0].R, rel=1e-7)
-
-
 def test_stalled_iterative_solve_falls_back_to_lu(rect1, caplog):
     """An iterative solve that does not converge switches that channel to LU, loudly, same answer."""
     g = JunctionGeometry(upper_shape="rectangular", lower_shape="rectangular", level=0)

@@ -42,6 +42,13 @@ def energy_form(u, viscosity: float):
     return viscosity * ufl.inner(ufl.grad(u), ufl.grad(u)) * ufl.dx
 
 
+def poiseuille_forms(V):
+    """Poiseuille (torsion) function ``-Δφ = 1`` (m²; ``φ = 0`` on no-slip walls via Dirichlet BCs):
+    ``u = -φ ∇p / eta`` is the unidirectional flow of a channel, ``∫ φ dy = h³/12`` across a thin gap."""
+    phi, psi = ufl.TrialFunction(V), ufl.TestFunction(V)
+    return ufl.inner(ufl.grad(phi), ufl.grad(psi)) * ufl.dx, psi * ufl.dx
+
+
 def reynolds_bilinear(V, conductivity):
     p, q = ufl.TrialFunction(V), ufl.TestFunction(V)
     return conductivity * ufl.inner(ufl.grad(p), ufl.grad(q)) * ufl.dx

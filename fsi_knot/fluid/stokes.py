@@ -9,9 +9,13 @@ coordinates. Linear solvers:
 ``reuse``      LU of an earlier geometry as preconditioner for GMRES on the current
                operator; refactorised when GMRES needs more than ``refactor_after`` iterations.
                A coupled point then costs about one factorisation plus cheap solves.
-``iterative``  FGMRES with a Schur-complement fieldsplit and AMG (large levels; see ITERATIVE_OPTIONS),
-               started from the previous solution.
+``iterative``  MINRES with a block-diagonal preconditioner: AMG on the velocity, the thin-gap
+               Schur approximation of `schur` on the pressure (large levels; see
+               ITERATIVE_OPTIONS), started from the previous solution.
 ``auto``       (default) ``reuse`` up to `DIRECT_LIMIT` dofs per channel, ``iterative`` above.
+
+All of them work on `K`, the operator without its velocity cross-component entries
+(`without_component_couplings`).
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ import numpy as np
 from ..compat import MPI, PETSc, dolfinx, mixed_space, ufl
 from ..errors import InputError
 from . import forms
+from .schur import ThinGapSchur
 
 log = logging.getLogger(__name__)
 SOLVERS = ("auto", "reuse", "mumps", "iterative")
@@ -33,28 +38,64 @@ SOLVERS = ("auto", "reuse", "mumps", "iterative")
 # a junction holds two factorisations, so two ranks at level 2 exceed 24 GB with LU.
 DIRECT_LIMIT = 150_000
 
-# Default PETSc options of the `iterative` solver (prefix -stokes_): Schur-complement fieldsplit,
-# S ~ B diag(A)^-1 B^T ("selfp", which follows the thin-gap anisotropy), BoomerAMG on both blocks
-# (HMIS coarsening, ext+i interpolation: 5/6 CG iterations to 1e-8 on the velocity block alone at
-# levels 0/1, where GAMG needs 14/23). Measured on the rectangular lower channel, levels 0/1/2
-# (34k/112k/340k dofs): 27/41/57 FGMRES iterations, 0.8/7.1/36 s (GAMG on the velocity block:
-# 37/60/216 iterations, 1.3/8.5/95 s). The remaining growth (x1.4 per level) is selfp's: with
-# exact block solves it needs 26/40 iterations at levels 0/1 (its condition number against the
-# true Schur complement, 9.3 at level 0, widens as (depth/h)^2). README "Performance" has more.
+# Default PETSc options of the `iterative` solver (prefix -stokes_): MINRES with a block-diagonal
+# preconditioner, one BoomerAMG V-cycle on the velocity block (HMIS coarsening, ext+i
+# interpolation: 5/6 CG iterations to 1e-8 on the velocity block alone at levels 0/1, GAMG 14/23)
+# and the thin-gap Schur approximation of fsi_knot/fluid/schur.py on the pressure (installed by
+# ChannelStokes unless -stokes_fieldsplit_p_pc_type is given). The iteration count does not grow
+# with the level (rectangular lower channel, levels 0/1/2: 99/97/... iterations); the previous
+# default, FGMRES with an upper Schur factorisation and "selfp", needed 27/41/57/84 iterations at
+# levels 0-3 because selfp's condition number grows as (depth/h)^2. README "Performance" has more.
 ITERATIVE_OPTIONS = {
-    "ksp_type": "fgmres", "ksp_gmres_restart": "200",
-    "pc_fieldsplit_type": "schur", "pc_fieldsplit_schur_fact_type": "upper",
-    "pc_fieldsplit_schur_precondition": "selfp",
+    "ksp_type": "minres",
+    "pc_fieldsplit_type": "additive",
     "fieldsplit_u_ksp_type": "preonly", "fieldsplit_u_pc_type": "hypre",
     "fieldsplit_u_pc_hypre_boomeramg_strong_threshold": "0.7",
     "fieldsplit_u_pc_hypre_boomeramg_coarsen_type": "HMIS",
     "fieldsplit_u_pc_hypre_boomeramg_interp_type": "ext+i",
     "fieldsplit_u_pc_hypre_boomeramg_P_max": "4",
-    "fieldsplit_p_ksp_type": "preonly", "fieldsplit_p_pc_type": "hypre",
-    "fieldsplit_p_pc_hypre_boomeramg_strong_threshold": "0.5",
-    "fieldsplit_p_pc_hypre_boomeramg_coarsen_type": "HMIS",
-    "fieldsplit_p_pc_hypre_boomeramg_interp_type": "ext+i",
+    "fieldsplit_p_ksp_type": "preonly", "fieldsplit_p_pc_type": "none",   # replaced, see above
+    "phi_k_pc_hypre_boomeramg_coarsen_type": "HMIS",
+    "phi_k_pc_hypre_boomeramg_interp_type": "ext+i",
 }
+
+
+def dof_components(W) -> np.ndarray:
+    """Velocity component (0..dim-1; -1 for pressure) of each local dof of ``W`` (owned, then ghosts)."""
+    im = W.dofmap.index_map
+    comp = np.full(im.size_local + im.num_ghosts, -1, dtype=np.int8)
+    for c in range(W.mesh.geometry.dim):
+        comp[np.unique(W.sub(0).sub(c).dofmap.list.array)] = c   # subspace dofmaps number as W
+    return comp
+
+
+def without_component_couplings(A, W):
+    """AIJ copy of ``A`` (an assembled operator on ``W``) without the couplings between different
+    velocity components.
+
+    dolfinx's sparsity of a vector P2 block couples all three components of every node pair, but
+    the Laplacian form ``∫ eta ∇u:∇v`` never couples ``u_i`` with ``v_j`` (i ≠ j): two thirds of
+    the stored entries of the Stokes operator are such exact zeros. Without them (level 1,
+    rectangular channel) MatMult is 4.7x and a BoomerAMG V-cycle on the velocity block 4x faster,
+    and MUMPS factorises in 7.2 s instead of 11.4 s with half the memory. The pattern is
+    structural (it holds for every geometry), and insertions outside it are ignored, so later
+    assemblies can go straight into the copy. Raises if a dropped entry is not zero.
+    """
+    im = W.dofmap.index_map
+    comp = dof_components(W)
+    glob = np.concatenate([np.arange(*im.local_range), np.asarray(im.ghosts)])   # of each local dof
+    order = np.argsort(glob)
+    ai, aj, av = A.getValuesCSR()
+    comp_row = np.repeat(comp[: len(ai) - 1], np.diff(ai))
+    comp_col = comp[order[np.searchsorted(glob[order], aj)]]
+    keep = (comp_row < 0) | (comp_col < 0) | (comp_row == comp_col)
+    if np.any(av[~keep] != 0.0):
+        raise RuntimeError("the Stokes form couples different velocity components: their entries cannot be dropped")
+    indptr = np.concatenate([np.zeros(1, ai.dtype), np.cumsum(keep, dtype=ai.dtype)])[ai]
+    K = PETSc.Mat().createAIJ(A.getSizes(), csr=(indptr, aj[keep], av[keep]), comm=A.comm)
+    K.setLGMap(*A.getLGMap())
+    K.setOption(PETSc.Mat.Option.NEW_NONZERO_LOCATIONS, False)    # ignore the dropped entries
+    return K
 
 
 @dataclass(frozen=True)
@@ -115,6 +156,9 @@ class ChannelStokes:
         dofs = dolfinx.fem.locate_dofs_topological((self.W.sub(0), V), fdim, wall_facets)
         zero = dolfinx.fem.Function(V)
         self.bcs = [dolfinx.fem.dirichletbc(zero, dofs, self.W.sub(0))]
+        self._tags = (facet_tags, tuple(walls), (inlet, outlet))
+        self._schur = None        # ThinGapSchur of the `iterative` solver
+        self._splits = None       # field_index_sets
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags)
         self.w = dolfinx.fem.Function(self.W)
         u, p = ufl.split(self.w)
@@ -125,7 +169,7 @@ class ChannelStokes:
         self._q_out = dolfinx.fem.form(forms.flux(u, ds(outlet)))
         self._energy = dolfinx.fem.form(forms.energy_form(u, viscosity))
         self._diss = dolfinx.fem.form(forms.dissipation_form(u, viscosity))
-        self.A = dolfinx.fem.petsc.create_matrix(self._a)
+        self.K = None             # the operator, without velocity cross-component entries
         self.b = dolfinx.fem.petsc.create_vector(self._L)
         self._P = None            # frozen preconditioner matrix (`reuse`, `iterative`)
         self._ksp = None
@@ -159,9 +203,16 @@ class ChannelStokes:
 
     # ---- solve --------------------------------------------------------------------------------------
     def _assemble(self):
-        self.A.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(self.A, self._a, bcs=self.bcs)
-        self.A.assemble()
+        if self.K is None:        # first time: dolfinx's pattern, then the reduced copy
+            A = dolfinx.fem.petsc.create_matrix(self._a)
+            dolfinx.fem.petsc.assemble_matrix(A, self._a, bcs=self.bcs)
+            A.assemble()
+            self.K = without_component_couplings(A, self.W)
+            A.destroy()
+        else:
+            self.K.zeroEntries()
+            dolfinx.fem.petsc.assemble_matrix(self.K, self._a, bcs=self.bcs)
+            self.K.assemble()
         with self.b.localForm() as loc:
             loc.set(0.0)
         dolfinx.fem.petsc.assemble_vector(self.b, self._L)
@@ -171,19 +222,18 @@ class ChannelStokes:
 
     def field_index_sets(self) -> list:
         """[("u", IS), ("p", IS)]: the owned global rows of velocity and pressure in the operator."""
-        im = self.W.dofmap.index_map
-        off = im.local_range[0] * self.W.dofmap.index_map_bs
-        nown = im.size_local * self.W.dofmap.index_map_bs
-        splits = []
-        for name, sub in (("u", 0), ("p", 1)):
-            dofs = np.asarray(self.W.sub(sub).collapse()[1], dtype=np.int32)
-            splits.append((name, PETSc.IS().createGeneral(np.sort(dofs[dofs < nown]) + off, comm=self.comm)))
-        return splits
+        if self._splits is None:
+            im = self.W.dofmap.index_map
+            comp = dof_components(self.W)[: im.size_local]
+            off = im.local_range[0]
+            self._splits = [(name, PETSc.IS().createGeneral(np.flatnonzero(sel).astype(np.int32) + off, comm=self.comm))
+                            for name, sel in (("u", comp >= 0), ("p", comp < 0))]
+        return self._splits
 
     def _new_ksp(self, P, kind: str):
         ksp = PETSc.KSP().create(self.comm)
         ksp.setOptionsPrefix("stokes_")     # PETSc options -stokes_... tune any of these
-        ksp.setOperators(self.A, P)
+        ksp.setOperators(self.K, P)
         pc = ksp.getPC()
         if kind in ("lu", "reuse"):
             pc.setType("lu")
@@ -200,20 +250,35 @@ class ChannelStokes:
             ksp.setTolerances(rtol=self.opt.rtol, atol=0.0, max_it=self.opt.max_it)
             pc.setType("fieldsplit")
             pc.setFieldSplitIS(*self.field_index_sets())
+            # (the defaults enter the options database only while this KSP reads it, so that a
+            # later channel still tells a user's -stokes_fieldsplit_p_pc_type from the default)
             opts = PETSc.Options()
-            for k, v in ITERATIVE_OPTIONS.items():
-                if not opts.hasName("stokes_" + k):
-                    opts["stokes_" + k] = v
+            own_schur = not opts.hasName("stokes_fieldsplit_p_pc_type")
+            added = ["stokes_" + k for k in ITERATIVE_OPTIONS if not opts.hasName("stokes_" + k)]
+            for key in added:
+                opts[key] = ITERATIVE_OPTIONS[key[len("stokes_"):]]
         ksp.setOptionsPrefix("stokes_")     # PETSc options -stokes_ksp_... tune any of these
         ksp.setFromOptions()
+        if kind == "iterative":
+            if own_schur:
+                facet_tags, walls, ports = self._tags
+                self._schur = ThinGapSchur(self.W, facet_tags, walls, ports, self.viscosity,
+                                           *(s for _, s in self.field_index_sets()))
+            pc.setUp()                      # creates the sub-KSPs (their PCs are set up lazily)
+            if own_schur:
+                ppc = pc.getFieldSplitSubKSP()[1].getPC()
+                ppc.setType("python")
+                ppc.setPythonContext(self._schur)
+            for key in added:
+                opts.delValue(key)
         return ksp
 
     def _refactor(self) -> None:
         """`reuse`: freeze the current operator as the preconditioner and factorise it."""
         pc = self._ksp.getPC()
-        self.A.copy(self._P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self._P = self.K.copy()
         pc.setReusePreconditioner(False)
-        self._ksp.setOperators(self.A, self._P)
+        self._ksp.setOperators(self.K, self._P)
         self._ksp.setUp()
         pc.setReusePreconditioner(True)
         self.n_factorizations += 1
@@ -226,9 +291,13 @@ class ChannelStokes:
         x = self.w.vector
         iterations, factorized = 0, False
         if self.opt.solver == "iterative":
-            if self._ksp is None:     # Schur fieldsplit works on the operator itself
-                self._ksp = self._new_ksp(self.A, "iterative")
+            if self._ksp is None:     # the fieldsplit works on the operator itself
+                self._ksp = self._new_ksp(self.K, "iterative")
                 self._ksp.setInitialGuessNonzero(True)   # the previous geometry's solution
+                changed = True
+            self._ksp.setOperators(self.K, self.K)
+            if changed and self._schur is not None:
+                self._schur.update(self.K)
             self._ksp.solve(self.b, x)
             iterations = self._ksp.getIterationNumber()
             if self._ksp.getConvergedReason() <= 0:
@@ -238,20 +307,21 @@ class ChannelStokes:
                 log.warning("Stokes iterative solver did not converge (reason %d after %d iterations, %d dofs): "
                             "switching this channel to LU", self._ksp.getConvergedReason(), iterations, self.num_dofs)
                 self._ksp.destroy()
-                self._ksp = None
+                self._ksp, self._schur = None, None
                 self.opt = dataclasses.replace(self.opt, solver="reuse")
         if self.opt.solver == "mumps":
             if self._ksp is None:
-                self._ksp = self._new_ksp(self.A, "lu")
+                self._ksp = self._new_ksp(self.K, "lu")
+            self._ksp.setOperators(self.K, self.K)
             factorized = changed or self.n_factorizations == 0
             self.n_factorizations += int(factorized)
             self._ksp.solve(self.b, x)       # PETSc refactorises when A's values changed
         elif self.opt.solver == "reuse":
             if self._ksp is None:
-                self._P = self.A.copy()
-                self._ksp = self._new_ksp(self._P, "reuse")
+                self._ksp = self._new_ksp(self.K, "reuse")
                 self._refactor()
                 factorized = True
+            self._ksp.setOperators(self.K, self._P)
             self._ksp.solve(self.b, x)
             iterations = self._ksp.getIterationNumber()
             if self._ksp.getConvergedReason() <= 0:

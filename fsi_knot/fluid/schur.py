@@ -1,0 +1,155 @@
+"""Thin-gap Schur-complement preconditioner for Taylor-Hood Stokes in shallow channels.
+
+For ``K = [[A, Bᵀ], [B, 0]]`` the pressure Schur complement ``S = B A⁻¹ Bᵀ`` of a channel of depth
+``h`` behaves in two regimes:
+
+* pressure modes that vary on scales much shorter than ``h`` see ``S ≈ M / eta`` (pressure mass);
+* modes that are smooth across the plane of the channel drive Poiseuille flow; there ``S`` is the
+  Reynolds operator ``∫ h³/(12 eta) ∇p·∇q dA``. With the Poiseuille (torsion) function ``φ``
+  (``-Δφ = 1``, ``φ = 0`` on the no-slip walls; its depth integral is ``h³/12`` in a thin gap, and
+  it accounts for side walls and for a deflected membrane) that is ``K_φ / eta`` with
+  ``K_φ = ∫ φ ∇p·∇q dx`` over the 3D channel, pressure fixed at the ports.
+
+The preconditioner adds the two inverses (Cahouet-Chabard form) with the weights `W_ROUGH`,
+`W_SMOOTH`: ``Ŝ⁻¹ = 2 alpha diag(B diag(A)⁻¹ Bᵀ)⁻¹ + (eta / 2) K_φ⁻¹``. The diagonal of "selfp"
+gives the rough part its shape (it resolves the wall-floor corner modes better than the mass
+matrix); ``alpha`` scales it to the lumped pressure mass over eta. ``K_φ⁻¹`` is one BoomerAMG
+V-cycle. The quality of ``Ŝ`` does not depend on the mesh size (``bench/stokes_preconditioners.py``),
+unlike that of selfp alone, whose condition number grows as (depth/h)².
+
+``Ŝ⁻¹`` is symmetric positive definite, so with an SPD velocity V-cycle the block-diagonal
+preconditioner suits MINRES, which converges in a mesh-independent number of iterations even with
+one V-cycle per block; block-triangular factorisations with the same inexact blocks stall.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..compat import PETSc, dolfinx, ufl
+from . import forms
+
+
+# Weights of the two terms, Ŝ⁻¹ = W_ROUGH alpha D⁻¹ + W_SMOOTH eta K_φ⁻¹ (measured on the lower
+# channel: (2, 1/2) needs 88 / 89 MINRES iterations at levels 0 / 1 on the rectangular section and
+# 82 / 86 on the conforming one; (1, 1) 111 / 106 and 94 / 94)
+W_ROUGH, W_SMOOTH = 2.0, 0.5
+
+
+class ThinGapSchur:
+    """petsc4py "python" PC context applying ``Ŝ⁻¹`` (see the module docstring) to pressures.
+
+    Parameters
+    ----------
+    W : mixed Taylor-Hood space (P2 velocity, P1 pressure)
+    facet_tags : boundary MeshTags
+    walls : sequence of int
+        No-slip facet tags (``φ = 0`` there).
+    ports : sequence of int
+        Pressure port facet tags (pressure fixed there: Dirichlet rows of ``K_φ``).
+    viscosity : float
+        Dynamic viscosity (Pa s).
+    is_u, is_p : PETSc IS
+        Owned global rows of velocity and pressure in the Stokes operator; vectors passed to
+        `apply` are laid out as ``is_p``.
+    """
+
+    def __init__(self, W, facet_tags, walls, ports, viscosity: float, is_u, is_p):
+        self.eta, self.is_u, self.is_p = viscosity, is_u, is_p
+        comm = W.mesh.comm
+        Q, wmap = W.sub(1).collapse()
+        fdim = W.mesh.topology.dim - 1
+        tagged = lambda tags: np.concatenate([facet_tags.find(t) for t in tags]).astype(np.int32)
+        # φ on the pressure space (P1: it under-integrates φ by ~25 % at two cells across the
+        # depth, which changes the spectral bounds, not their mesh independence)
+        self.phi = dolfinx.fem.Function(Q)
+        a_phi, L_phi = forms.poiseuille_forms(Q)
+        self._phi_bcs = [dolfinx.fem.dirichletbc(0.0, dolfinx.fem.locate_dofs_topological(Q, fdim, tagged(walls)), Q)]
+        self._a_phi, self._L_phi = dolfinx.fem.form(a_phi), dolfinx.fem.form(L_phi)
+        self._A_phi = dolfinx.fem.petsc.create_matrix(self._a_phi)
+        self._b_phi = dolfinx.fem.petsc.create_vector(self._L_phi)
+        self._ksp_phi = PETSc.KSP().create(comm)
+        self._ksp_phi.setOptionsPrefix("stokes_phi_")
+        self._ksp_phi.setType("cg")
+        self._ksp_phi.getPC().setType("hypre")
+        self._ksp_phi.setTolerances(rtol=1e-6, max_it=200)
+        self._ksp_phi.setFromOptions()
+        # K_φ on Q, and the permutation from the fieldsplit pressure ordering (sorted owned W dofs)
+        # into Q's global numbering
+        self._a_k = dolfinx.fem.form(forms.reynolds_bilinear(Q, self.phi))
+        port_dofs = dolfinx.fem.locate_dofs_topological(Q, fdim, tagged(ports))
+        self._k_bcs = [dolfinx.fem.dirichletbc(0.0, port_dofs, Q)]
+        self._port_rows = port_dofs[port_dofs < Q.dofmap.index_map.size_local]   # owned, local
+        self._K_Q = dolfinx.fem.petsc.create_matrix(self._a_k)
+        nq = Q.dofmap.index_map.size_local
+        order = np.argsort(wmap[:nq], kind="stable")
+        self._perm = PETSc.IS().createGeneral((order + Q.dofmap.index_map.local_range[0]).astype(np.int32), comm=comm)
+        self._K = None
+        self._amg = PETSc.PC().create(comm)
+        self._amg.setOptionsPrefix("stokes_phi_k_")
+        self._amg.setType("hypre")
+        self._amg.setFromOptions()
+        self._d = None
+        self._t = None
+
+    def update(self, A) -> None:
+        """Rebuild on the current geometry from the assembled Stokes operator ``A``."""
+        # Poiseuille function
+        self._A_phi.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self._A_phi, self._a_phi, bcs=self._phi_bcs)
+        self._A_phi.assemble()
+        with self._b_phi.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(self._b_phi, self._L_phi)
+        dolfinx.fem.petsc.apply_lifting(self._b_phi, [self._a_phi], bcs=[self._phi_bcs])
+        self._b_phi.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        dolfinx.fem.petsc.set_bc(self._b_phi, self._phi_bcs)
+        self._ksp_phi.setOperators(self._A_phi)
+        self._ksp_phi.solve(self._b_phi, self.phi.vector)
+        self.phi.x.scatter_forward()
+        # K_φ. Its Dirichlet rows at the ports, and the rows of nodes whose cells all have φ = 0 at
+        # every vertex (P1 φ on the wall-floor corner edges: no Poiseuille flow there, the
+        # diagonal term covers them), get the largest diagonal entry (not 1: K_φ ~ φ h)
+        self._K_Q.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(self._K_Q, self._a_k, bcs=self._k_bcs, diagonal=0.0)
+        self._K_Q.assemble()
+        diag = self._K_Q.getDiagonal()
+        dmax = diag.max()[1]
+        d = diag.array
+        d[self._port_rows] = 0.0
+        d[d <= 0.0] = dmax
+        self._K_Q.setDiagonal(diag)
+        self._K = self._K_Q.createSubMatrix(self._perm, self._perm,
+                                            submat=self._K if self._K is not None else None)
+        self._amg.setOperators(self._K)
+        self._amg.setUp()
+        # diag(B diag(A)^-1 B^T) = (Bᵀ∘Bᵀ)ᵀ diag(A)^-1 and its scale against the lumped mass
+        Bt = A.createSubMatrix(self.is_u, self.is_p)
+        ai, aj, av = Bt.getValuesCSR()
+        Bt2 = PETSc.Mat().createAIJ(Bt.getSizes(), csr=(ai, aj, av * av), comm=A.comm)
+        dinv = A.createSubMatrix(self.is_u, self.is_u).getDiagonal()
+        dinv.reciprocal()
+        d = Bt2.createVecRight()
+        Bt2.multTranspose(dinv, d)
+        Bt.destroy()
+        Bt2.destroy()
+        lumped = self._lumped_mass()
+        alpha = d.sum() / (lumped / self.eta)
+        d.reciprocal()
+        d.scale(W_ROUGH * alpha)
+        self._d = d
+        self._t = d.duplicate()
+
+    def _lumped_mass(self) -> float:
+        """Total pressure-space volume ∫ 1 dx (m³) = sum of the lumped P1 mass."""
+        Q = self.phi.function_space
+        one = dolfinx.fem.Constant(Q.mesh, PETSc.ScalarType(1.0))
+        return Q.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(one * ufl.dx(domain=Q.mesh))))
+
+    def setUp(self, pc) -> None:   # noqa: N802 (petsc4py protocol); `update` does the work
+        pass
+
+    def apply(self, pc, x, y) -> None:
+        """``y = Ŝ⁻¹ x`` (positive definite)."""
+        self._amg.apply(x, self._t)
+        y.pointwiseMult(self._d, x)
+        y.axpy(W_SMOOTH * self.eta, self._t)
