@@ -68,6 +68,29 @@ def mixed_space(mesh, *elements):
     return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(els))
 
 
+def cell_dofs(V) -> np.ndarray:
+    """Flat array of the dofs of every local cell of ``V`` (a subspace numbers them as its parent)."""
+    return V.dofmap.list.array
+
+
+def owned_from_cells(V, dofs: np.ndarray, values: np.ndarray, fill: float) -> np.ndarray:
+    """Values at the owned dofs of ``V`` (local numbering), given at the local dofs ``dofs``.
+
+    Every rank sends what its cells know to the owners: on a parallel submesh a rank can own
+    dofs that none of its own cells touch. Unset dofs get ``fill``.
+    """
+    im = V.dofmap.index_map
+    v = PETSc.Vec().createMPI((im.size_local, im.size_global), comm=V.mesh.comm)
+    v.set(fill)
+    v.setValues(im.local_to_global(np.asarray(dofs, dtype=np.int32)).astype(PETSc.IntType),
+                np.asarray(values, dtype=float), addv=PETSc.InsertMode.INSERT_VALUES)
+    v.assemblyBegin()
+    v.assemblyEnd()
+    out = v.array.copy()
+    v.destroy()
+    return out
+
+
 def model_to_mesh(model, comm=MPI.COMM_WORLD, rank: int = 0, gdim: int = 3):
     """gmsh model -> (mesh, cell_tags, facet_tags)."""
     return gmshio.model_to_mesh(model, comm, rank, gdim=gdim)

@@ -122,3 +122,34 @@ def test_iterations_do_not_grow_with_the_level(shape):
         assert cs.opt.solver == "iterative"
         its.append(r.iterations)
     assert its[1] <= 1.1 * its[0], its
+
+
+MPI_SCRIPT = """
+from fsi_knot.fluid.stokes import ChannelStokes, StokesOptions
+from fsi_knot.mesh import load_junction
+from geometry.crossing import WINDOW, JunctionGeometry
+ch = load_junction(JunctionGeometry(upper_shape="rectangular", lower_shape="rectangular", level=0), layered=True).lower
+cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], 0.9e-3, StokesOptions(solver="iterative"))
+r = cs.solve()
+if cs.comm.rank == 0:
+    print(repr(r.R), cs.opt.solver, r.iterations)
+"""
+
+
+@pytest.mark.slow
+def test_iterative_solver_on_two_ranks_matches_serial(level0):
+    """A distributed submesh: some ranks own dofs none of their cells touch (the index sets, the
+    component pattern and the Schur permutation must not depend on local cells alone)."""
+    import os
+    import subprocess
+    import sys
+    _, it, _ = level0
+    it.set_displacement(0.0 * it.x_ref[:, 1])
+    R = it.solve().R
+    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1", "OPENBLAS_NUM_THREADS": "1"}
+    p = subprocess.run(["mpirun", "-n", "2", "--oversubscribe", sys.executable, "-c", MPI_SCRIPT],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert p.returncode == 0, p.stderr[-2000:]
+    R_par, solver, its = p.stdout.split()
+    assert solver == "iterative" and int(its) < 200
+    assert float(R_par) == pytest.approx(R, rel=1e-8)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compat import PETSc, dolfinx, ufl
+from ..compat import PETSc, cell_dofs, dolfinx, owned_from_cells, ufl
 from . import forms
 
 
@@ -56,10 +56,11 @@ class ThinGapSchur:
     def __init__(self, W, facet_tags, walls, ports, viscosity: float, is_u, is_p):
         self.eta, self.is_u, self.is_p = viscosity, is_u, is_p
         comm = W.mesh.comm
-        Q, wmap = W.sub(1).collapse()
+        # a P1 space of its own (W.sub(1).collapse() crashes in parallel on these submeshes)
+        Q = dolfinx.fem.FunctionSpace(W.mesh, ("Lagrange", 1))
         fdim = W.mesh.topology.dim - 1
         tagged = lambda tags: np.concatenate([facet_tags.find(t) for t in tags]).astype(np.int32)
-        # φ on the pressure space (P1: it under-integrates φ by ~25 % at two cells across the
+        # φ on the pressure space (P1: its depth integral is low by 1/n² with n cells across the
         # depth, which changes the spectral bounds, not their mesh independence)
         self.phi = dolfinx.fem.Function(Q)
         a_phi, L_phi = forms.poiseuille_forms(Q)
@@ -73,16 +74,18 @@ class ThinGapSchur:
         self._ksp_phi.getPC().setType("hypre")
         self._ksp_phi.setTolerances(rtol=1e-6, max_it=200)
         self._ksp_phi.setFromOptions()
-        # K_φ on Q, and the permutation from the fieldsplit pressure ordering (sorted owned W dofs)
-        # into Q's global numbering
+        # K_φ on Q, and for the fieldsplit's pressure ordering (the owned pressure dofs of W,
+        # ascending) the global Q index of each: the two P1 dofmaps match cell by cell
         self._a_k = dolfinx.fem.form(forms.reynolds_bilinear(Q, self.phi))
         port_dofs = dolfinx.fem.locate_dofs_topological(Q, fdim, tagged(ports))
         self._k_bcs = [dolfinx.fem.dirichletbc(0.0, port_dofs, Q)]
         self._port_rows = port_dofs[port_dofs < Q.dofmap.index_map.size_local]   # owned, local
         self._K_Q = dolfinx.fem.petsc.create_matrix(self._a_k)
-        nq = Q.dofmap.index_map.size_local
-        order = np.argsort(wmap[:nq], kind="stable")
-        self._perm = PETSc.IS().createGeneral((order + Q.dofmap.index_map.local_range[0]).astype(np.int32), comm=comm)
+        q_global = Q.dofmap.index_map.local_to_global(cell_dofs(Q))
+        q_of_w = owned_from_cells(W, cell_dofs(W.sub(1)), q_global, fill=-1.0)
+        q_of_p = q_of_w[is_p.getIndices() - W.dofmap.index_map.local_range[0]]
+        assert np.all(q_of_p >= 0)
+        self._perm = PETSc.IS().createGeneral(q_of_p.astype(np.int32), comm=comm)
         self._K = None
         self._amg = PETSc.PC().create(comm)
         self._amg.setOptionsPrefix("stokes_phi_k_")

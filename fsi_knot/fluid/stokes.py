@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compat import MPI, PETSc, dolfinx, mixed_space, ufl
+from ..compat import MPI, PETSc, cell_dofs, dolfinx, mixed_space, owned_from_cells, ufl
 from ..errors import InputError
 from . import forms
 from .schur import ThinGapSchur
@@ -34,8 +34,10 @@ from .schur import ThinGapSchur
 log = logging.getLogger(__name__)
 SOLVERS = ("auto", "reuse", "mumps", "iterative")
 # `auto`: direct (LU reuse) below this many dofs per channel, iterative above. Measured on the
-# layered conforming channel at level 2 (291k dofs): MUMPS LU 7.4 GB resident vs 2.0 GB iterative;
-# a junction holds two factorisations, so two ranks at level 2 exceed 24 GB with LU.
+# layered conforming channel at level 2 (291k dofs): MUMPS LU 6.4 GB resident and 81 s, the
+# iterative solver 1.5 GB and 35 s; a junction holds two factorisations, so two ranks at level 2
+# would exceed 24 GB with LU. At level 1 (98k-112k dofs) LU and iterative take about as long, and
+# LU reuse is much cheaper for the later geometries of a coupled point.
 DIRECT_LIMIT = 150_000
 
 # Default PETSc options of the `iterative` solver (prefix -stokes_): MINRES with a block-diagonal
@@ -43,9 +45,10 @@ DIRECT_LIMIT = 150_000
 # interpolation: 5/6 CG iterations to 1e-8 on the velocity block alone at levels 0/1, GAMG 14/23)
 # and the thin-gap Schur approximation of fsi_knot/fluid/schur.py on the pressure (installed by
 # ChannelStokes unless -stokes_fieldsplit_p_pc_type is given). The iteration count does not grow
-# with the level (rectangular lower channel, levels 0/1/2: 99/97/... iterations); the previous
-# default, FGMRES with an upper Schur factorisation and "selfp", needed 27/41/57/84 iterations at
-# levels 0-3 because selfp's condition number grows as (depth/h)^2. README "Performance" has more.
+# with the level: 88/89/89/88 on the rectangular lower channel at levels 0-3 (conforming 82/86/107
+# at levels 0-2). The previous default, FGMRES with an upper Schur factorisation and "selfp",
+# needed 27/41/57/84, because selfp's condition number grows as (depth/h)^2. See README
+# "Performance" and bench/stokes_preconditioners.py.
 ITERATIVE_OPTIONS = {
     "ksp_type": "minres",
     "pc_fieldsplit_type": "additive",
@@ -61,12 +64,10 @@ ITERATIVE_OPTIONS = {
 
 
 def dof_components(W) -> np.ndarray:
-    """Velocity component (0..dim-1; -1 for pressure) of each local dof of ``W`` (owned, then ghosts)."""
-    im = W.dofmap.index_map
-    comp = np.full(im.size_local + im.num_ghosts, -1, dtype=np.int8)
-    for c in range(W.mesh.geometry.dim):
-        comp[np.unique(W.sub(0).sub(c).dofmap.list.array)] = c   # subspace dofmaps number as W
-    return comp
+    """Velocity component (0..dim-1; -1 for pressure) of each owned dof of ``W`` (local numbering)."""
+    dofs = [cell_dofs(W.sub(0).sub(c)) for c in range(W.mesh.geometry.dim)]
+    values = np.concatenate([np.full(len(d), c) for c, d in enumerate(dofs)])
+    return owned_from_cells(W, np.concatenate(dofs), values, fill=-1.0).astype(np.int8)
 
 
 def without_component_couplings(A, W):
@@ -81,13 +82,17 @@ def without_component_couplings(A, W):
     structural (it holds for every geometry), and insertions outside it are ignored, so later
     assemblies can go straight into the copy. Raises if a dropped entry is not zero.
     """
-    im = W.dofmap.index_map
     comp = dof_components(W)
-    glob = np.concatenate([np.arange(*im.local_range), np.asarray(im.ghosts)])   # of each local dof
-    order = np.argsort(glob)
     ai, aj, av = A.getValuesCSR()
-    comp_row = np.repeat(comp[: len(ai) - 1], np.diff(ai))
-    comp_col = comp[order[np.searchsorted(glob[order], aj)]]
+    comp_row = np.repeat(comp, np.diff(ai))
+    # the components of the columns, which other ranks' cells may bring in beyond this rank's ghosts
+    owned = A.createVecLeft()
+    owned.array[:] = comp
+    cols = np.unique(aj)
+    gathered = PETSc.Vec().createSeq(len(cols), comm=PETSc.COMM_SELF)
+    scatter = PETSc.Scatter().create(owned, PETSc.IS().createGeneral(cols, comm=PETSc.COMM_SELF), gathered, None)
+    scatter.scatter(owned, gathered, addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+    comp_col = gathered.array.astype(np.int8)[np.searchsorted(cols, aj)]
     keep = (comp_row < 0) | (comp_col < 0) | (comp_row == comp_col)
     if np.any(av[~keep] != 0.0):
         raise RuntimeError("the Stokes form couples different velocity components: their entries cannot be dropped")
@@ -171,7 +176,7 @@ class ChannelStokes:
         self._diss = dolfinx.fem.form(forms.dissipation_form(u, viscosity))
         self.K = None             # the operator, without velocity cross-component entries
         self.b = dolfinx.fem.petsc.create_vector(self._L)
-        self._P = None            # frozen preconditioner matrix (`reuse`, `iterative`)
+        self._P = None            # frozen preconditioner matrix (`reuse`)
         self._ksp = None
         self.x_ref = mesh.geometry.x.copy()
         self._dirty = True        # geometry changed since the last solve
@@ -224,7 +229,7 @@ class ChannelStokes:
         """[("u", IS), ("p", IS)]: the owned global rows of velocity and pressure in the operator."""
         if self._splits is None:
             im = self.W.dofmap.index_map
-            comp = dof_components(self.W)[: im.size_local]
+            comp = dof_components(self.W)
             off = im.local_range[0]
             self._splits = [(name, PETSc.IS().createGeneral(np.flatnonzero(sel).astype(np.int32) + off, comm=self.comm))
                             for name, sel in (("u", comp >= 0), ("p", comp < 0))]
