@@ -73,7 +73,7 @@ class StokesFluid:
                                                     eta, opts)
             self._zeta_eval[side] = PointEvaluator(self.membrane_mesh, cs.x_ref[:, [0, 2]], outside="zero")
             # window pressure dofs of this channel, gathered on every rank, matched to membrane P1 dofs
-            Qs, qmap = cs.pressure_space()
+            Qs = cs.pressure_space()
             facets = ch.facet_tags.find(WINDOW)
             wdofs, qdofs = dolfinx.fem.locate_dofs_topological((cs.W.sub(1), Qs), 2, facets)
             coords = Qs.tabulate_dof_coordinates()[qdofs][:, [0, 2]] if len(qdofs) else np.zeros((0, 2))

@@ -345,8 +345,10 @@ class ChannelStokes:
 
     # ---- fields -------------------------------------------------------------------------------------
     def pressure_space(self):
-        """(P1 pressure space, map into W) for reading unit pressures at dofs."""
-        return self.W.sub(1).collapse()
+        """A P1 space on the channel mesh; pair its dofs with the pressure dofs of W by
+        ``locate_dofs_topological((W.sub(1), Q), ...)``. (Not ``W.sub(1).collapse()``: that
+        crashes on a distributed submesh in dolfinx 0.5.2.)"""
+        return dolfinx.fem.FunctionSpace(self.mesh, ("Lagrange", 1))
 
     def fields(self):
         """Collapsed copies (velocity, pressure) of the unit solution."""
