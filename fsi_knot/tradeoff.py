@@ -3,7 +3,8 @@
 For each section shape and pressure, the reference is the Richardson extrapolation of the two
 finest Stokes levels, ``Q_ref = Q_f + (Q_f - Q_c) / (r^p - 1)`` with the level ratio r = 1.5 and
 the order p observed on three levels (p = log((Q1 - Q0)/(Q2 - Q1)) / log r), or p = 2 (the
-faceted-parabola order) when fewer levels exist or p is outside [0.5, 4]. Every run's error in Q
+faceted-parabola order) when fewer levels exist or p is outside [0.5, 4]; levels whose sweep is
+incomplete (still running) are left out of the reference. Every run's error in Q
 and in the maximum deflection is taken against it, beside its wall time per point, dofs and
 coupling iterations.
 """
@@ -98,6 +99,10 @@ def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
         stokes = {r.level: r for r in rungs if r.fidelity == "stokes"}
         if not stokes:
             continue
+        # the reference uses the levels whose sweep is complete (a level still running is a rung
+        # like any other, but not part of the reference)
+        n_full = max(len(r.dp) for r in stokes.values())
+        stokes = {l: r for l, r in stokes.items() if len(r.dp) == n_full}
         dp = stokes[max(stokes)].dp
         Qref, pQ = richardson({l: r.Q for l, r in stokes.items()})
         Zref, pZ = richardson({l: r.zeta for l, r in stokes.items()})
