@@ -30,7 +30,7 @@ help:
 	@echo "make calibrate      fit the reduced model to the main study's curves"
 	@echo "make browse         list the main study's runs"
 	@echo "make paper-figures  the paper's figures from the reduced model and the first-principles runs"
-	@echo "make tradeoff       speed/accuracy ladder (levels 0..2) -> results/tradeoff.h5, .png"
+	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make extremes       stability at the extremes -> results/extremes.h5 + summary"
 	@echo "make bench          performance ratios (bench/)"
 	@echo "make study-NAME     run any study file studies/NAME.toml: $(STUDY_FILES)"
@@ -86,7 +86,8 @@ $(addprefix study-,$(STUDY_FILES)): study-%: setup
 
 tradeoff: setup
 	@mkdir -p $(RESULTS)
-	$(MPIRUN) $(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
+	@# one process: the two level-3 Stokes runs at once would need more than 24 GB
+	$(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff.h5 --plot $(RESULTS)/tradeoff.png --summary studies/tradeoff_summary.json
 
 extremes: setup
