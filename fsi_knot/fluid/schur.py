@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compat import PETSc, cell_dofs, dolfinx, owned_from_cells, ufl
+from ..compat import PETSc, cell_dofs, dolfinx, function_space, owned_from_cells, ufl
 from . import forms
 
 
@@ -57,7 +57,7 @@ class ThinGapSchur:
         self.eta, self.is_u, self.is_p = viscosity, is_u, is_p
         comm = W.mesh.comm
         # a P1 space of its own (W.sub(1).collapse() crashes in parallel on these submeshes)
-        Q = dolfinx.fem.FunctionSpace(W.mesh, ("Lagrange", 1))
+        Q = function_space(W.mesh, "Lagrange", 1)
         fdim = W.mesh.topology.dim - 1
         tagged = lambda tags: np.concatenate([facet_tags.find(t) for t in tags]).astype(np.int32)
         # φ on the pressure space (P1: its depth integral is low by 1/n² with n cells across the

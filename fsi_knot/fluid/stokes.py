@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compat import MPI, PETSc, cell_dofs, dolfinx, mixed_space, owned_from_cells, ufl
+from ..compat import MPI, PETSc, cell_dofs, dolfinx, function_space, mixed_space, owned_from_cells, ufl
 from ..errors import InputError
 from . import forms
 from .schur import ThinGapSchur
@@ -348,7 +348,7 @@ class ChannelStokes:
         """A P1 space on the channel mesh; pair its dofs with the pressure dofs of W by
         ``locate_dofs_topological((W.sub(1), Q), ...)``. (Not ``W.sub(1).collapse()``: that
         crashes on a distributed submesh in dolfinx 0.5.2.)"""
-        return dolfinx.fem.FunctionSpace(self.mesh, ("Lagrange", 1))
+        return function_space(self.mesh, "Lagrange", 1)
 
     def fields(self):
         """Collapsed copies (velocity, pressure) of the unit solution."""
