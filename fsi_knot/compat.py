@@ -68,6 +68,23 @@ def mixed_space(mesh, *elements):
     return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(els))
 
 
+def assemble_matrix_into(A, a, bcs, diagonal: float = 1.0) -> None:
+    """Reassemble the compiled form ``a`` into the existing matrix ``A`` (Dirichlet rows get ``diagonal``)."""
+    A.zeroEntries()
+    dolfinx.fem.petsc.assemble_matrix(A, a, bcs=bcs, diagonal=diagonal)
+    A.assemble()
+
+
+def assemble_rhs_into(b, L, a, bcs) -> None:
+    """Reassemble ``L`` into the existing vector ``b``, lifted by ``a`` and with ``bcs`` set."""
+    with b.localForm() as loc:
+        loc.set(0.0)
+    dolfinx.fem.petsc.assemble_vector(b, L)
+    dolfinx.fem.petsc.apply_lifting(b, [a], bcs=[bcs])
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    dolfinx.fem.petsc.set_bc(b, bcs)
+
+
 def cell_dofs(V) -> np.ndarray:
     """Flat array of the dofs of every local cell of ``V`` (a subspace numbers them as its parent)."""
     return V.dofmap.list.array

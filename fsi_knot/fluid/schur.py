@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compat import PETSc, cell_dofs, dolfinx, function_space, owned_from_cells, ufl
+from ..compat import (PETSc, assemble_matrix_into, assemble_rhs_into, cell_dofs, dolfinx, function_space,
+                      owned_from_cells, ufl)
 from . import forms
 
 
@@ -97,24 +98,15 @@ class ThinGapSchur:
     def update(self, A) -> None:
         """Rebuild on the current geometry from the assembled Stokes operator ``A``."""
         # Poiseuille function
-        self._A_phi.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(self._A_phi, self._a_phi, bcs=self._phi_bcs)
-        self._A_phi.assemble()
-        with self._b_phi.localForm() as loc:
-            loc.set(0.0)
-        dolfinx.fem.petsc.assemble_vector(self._b_phi, self._L_phi)
-        dolfinx.fem.petsc.apply_lifting(self._b_phi, [self._a_phi], bcs=[self._phi_bcs])
-        self._b_phi.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        dolfinx.fem.petsc.set_bc(self._b_phi, self._phi_bcs)
+        assemble_matrix_into(self._A_phi, self._a_phi, self._phi_bcs)
+        assemble_rhs_into(self._b_phi, self._L_phi, self._a_phi, self._phi_bcs)
         self._ksp_phi.setOperators(self._A_phi)
         self._ksp_phi.solve(self._b_phi, self.phi.vector)
         self.phi.x.scatter_forward()
         # K_φ. Its Dirichlet rows at the ports, and the rows of nodes whose cells all have φ = 0 at
         # every vertex (P1 φ on the wall-floor corner edges: no Poiseuille flow there, the
         # diagonal term covers them), get the largest diagonal entry (not 1: K_φ ~ φ h)
-        self._K_Q.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(self._K_Q, self._a_k, bcs=self._k_bcs, diagonal=0.0)
-        self._K_Q.assemble()
+        assemble_matrix_into(self._K_Q, self._a_k, self._k_bcs, diagonal=0.0)
         diag = self._K_Q.getDiagonal()
         dmax = diag.max()[1]
         d = diag.array

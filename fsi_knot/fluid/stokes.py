@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compat import MPI, PETSc, cell_dofs, dolfinx, function_space, mixed_space, owned_from_cells, ufl
+from ..compat import (MPI, PETSc, assemble_matrix_into, assemble_rhs_into, cell_dofs, dolfinx, function_space,
+                      mixed_space, owned_from_cells, ufl)
 from ..errors import InputError
 from . import forms
 from .schur import ThinGapSchur
@@ -215,15 +216,8 @@ class ChannelStokes:
             self.K = without_component_couplings(A, self.W)
             A.destroy()
         else:
-            self.K.zeroEntries()
-            dolfinx.fem.petsc.assemble_matrix(self.K, self._a, bcs=self.bcs)
-            self.K.assemble()
-        with self.b.localForm() as loc:
-            loc.set(0.0)
-        dolfinx.fem.petsc.assemble_vector(self.b, self._L)
-        dolfinx.fem.petsc.apply_lifting(self.b, [self._a], bcs=[self.bcs])
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        dolfinx.fem.petsc.set_bc(self.b, self.bcs)
+            assemble_matrix_into(self.K, self._a, self.bcs)
+        assemble_rhs_into(self.b, self._L, self._a, self.bcs)
 
     def field_index_sets(self) -> list:
         """[("u", IS), ("p", IS)]: the owned global rows of velocity and pressure in the operator."""
