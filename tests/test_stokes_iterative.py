@@ -6,7 +6,7 @@ import pytest
 pytestmark = pytest.mark.fem
 
 from fsi_knot.compat import PETSc, dolfinx, ufl
-from fsi_knot.fluid.stokes import ChannelStokes, StokesOptions, without_component_couplings
+from fsi_knot.fluid.stokes import ChannelStokes, StokesOptions, dof_components, without_component_couplings
 from fsi_knot.mesh import load_junction
 from geometry.crossing import WINDOW, JunctionGeometry
 
@@ -90,7 +90,7 @@ def test_operator_without_component_couplings_is_the_full_operator(level0):
     S = dolfinx.fem.petsc.assemble_matrix(sym)
     S.assemble()
     with pytest.raises(RuntimeError, match="couples different velocity components"):
-        without_component_couplings(S, lu.W)
+        without_component_couplings(S, dof_components(lu.W))
 
 
 def test_user_pressure_preconditioner_is_not_replaced(level0):

@@ -71,9 +71,9 @@ def dof_components(W) -> np.ndarray:
     return owned_from_cells(W, np.concatenate(dofs), values, fill=-1.0).astype(np.int8)
 
 
-def without_component_couplings(A, W):
-    """AIJ copy of ``A`` (an assembled operator on ``W``) without the couplings between different
-    velocity components.
+def without_component_couplings(A, comp):
+    """AIJ copy of ``A`` without the couplings between different velocity components; ``comp`` is
+    `dof_components` of the operator's space.
 
     dolfinx's sparsity of a vector P2 block couples all three components of every node pair, but
     the Laplacian form ``∫ eta ∇u:∇v`` never couples ``u_i`` with ``v_j`` (i ≠ j): two thirds of
@@ -83,7 +83,6 @@ def without_component_couplings(A, W):
     structural (it holds for every geometry), and insertions outside it are ignored, so later
     assemblies can go straight into the copy. Raises if a dropped entry is not zero.
     """
-    comp = dof_components(W)
     ai, aj, av = A.getValuesCSR()
     comp_row = np.repeat(comp, np.diff(ai))
     # the components of the columns, which other ranks' cells may bring in beyond this rank's ghosts
@@ -165,6 +164,7 @@ class ChannelStokes:
         self._tags = (facet_tags, tuple(walls), (inlet, outlet))
         self._schur = None        # ThinGapSchur of the `iterative` solver
         self._splits = None       # field_index_sets
+        self._comp = None         # dof_components(W), shared by the pattern and the index sets
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags)
         self.w = dolfinx.fem.Function(self.W)
         u, p = ufl.split(self.w)
@@ -213,18 +213,22 @@ class ChannelStokes:
             A = dolfinx.fem.petsc.create_matrix(self._a)
             dolfinx.fem.petsc.assemble_matrix(A, self._a, bcs=self.bcs)
             A.assemble()
-            self.K = without_component_couplings(A, self.W)
+            self.K = without_component_couplings(A, self._components())
             A.destroy()
         else:
             assemble_matrix_into(self.K, self._a, self.bcs)
         assemble_rhs_into(self.b, self._L, self._a, self.bcs)
 
+    def _components(self) -> np.ndarray:
+        if self._comp is None:
+            self._comp = dof_components(self.W)
+        return self._comp
+
     def field_index_sets(self) -> list:
         """[("u", IS), ("p", IS)]: the owned global rows of velocity and pressure in the operator."""
         if self._splits is None:
-            im = self.W.dofmap.index_map
-            comp = dof_components(self.W)
-            off = im.local_range[0]
+            comp = self._components()
+            off = self.W.dofmap.index_map.local_range[0]
             self._splits = [(name, PETSc.IS().createGeneral(np.flatnonzero(sel).astype(np.int32) + off, comm=self.comm))
                             for name, sel in (("u", comp >= 0), ("p", comp < 0))]
         return self._splits
