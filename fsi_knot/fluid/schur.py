@@ -113,8 +113,7 @@ class ThinGapSchur:
         d[self._port_rows] = 0.0
         d[d <= 0.0] = dmax
         self._K_Q.setDiagonal(diag)
-        self._K = self._K_Q.createSubMatrix(self._perm, self._perm,
-                                            submat=self._K if self._K is not None else None)
+        self._K = self._K_Q.createSubMatrix(self._perm, self._perm, submat=self._K)
         self._amg.setOperators(self._K)
         self._amg.setUp()
         # diag(B diag(A)^-1 B^T) = (Bᵀ∘Bᵀ)ᵀ diag(A)^-1 and its scale against the lumped mass
