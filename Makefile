@@ -102,6 +102,7 @@ bench: setup
 	cd bench && ../$(PY) bench_coupling.py --fidelity stokes
 	cd bench && ../$(PY) bench_point_cost.py
 	cd bench && ../$(PY) bench_scaling.py
+	cd bench && ../$(PY) stokes_layers.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache

@@ -19,6 +19,8 @@ Configurations (Krylov method; velocity block / Schur approximation):
 ``phi-lu``, ``phi-hypre``  upper factorisation with the production Ŝ: LU / BoomerAMG velocity
                   (the BoomerAMG one stalls like tg-hypre: a block-triangular preconditioner with
                   inexact velocity solves; MINRES with the block-diagonal one does not)
+``phi-minres-lu`` MINRES, block diagonal: LU / the production Ŝ (``prod`` with exact velocity
+                  solves: separates the Schur approximation from the velocity AMG)
 
 ``--thin-weights D K SCALE`` reweights the constant-depth thin-gap terms (SCALE also scales the
 production Ŝ in phi-*), ``--petsc KEY=VALUE`` adds PETSc options to all but ``prod``.
@@ -159,6 +161,7 @@ CONFIGS = {   # (velocity options, Schur approximation, Schur options); "+": MIN
     "selfp-minres": (HYPRE_U, "selfp+", None),
     "phi-lu": (LU, "thin-gap-phi", None),
     "phi-hypre": (HYPRE_U, "thin-gap-phi", None),
+    "phi-minres-lu": (LU, "thin-gap-phi+", None),
 }
 for name in a.configs:
     t0 = time.perf_counter()

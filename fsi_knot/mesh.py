@@ -151,7 +151,8 @@ def _channel(msh, ct, ft, tag: int) -> ChannelMesh:
                        geom_map=np.asarray(geom_map), inlet=inlet, outlet=outlet, wall=wall)
 
 
-def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0, layered: bool = False) -> JunctionMesh:
+def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0, layered: bool = False,
+                  layers: int | None = None) -> JunctionMesh:
     """Mesh (or read) a junction on ``rank`` and build its dolfinx meshes over ``comm``.
 
     Parameters
@@ -167,9 +168,13 @@ def load_junction(source=None, comm=MPI.COMM_WORLD, rank: int = 0, layered: bool
     layered : bool
         Build the layered (extruded) mesh of :mod:`geometry.layered` from a JunctionGeometry
         instead of gmsh's unstructured tetrahedra (valid under any vertical membrane motion).
+    layers : int or None
+        Layers across the depth of a layered mesh (None: `geometry.layered.layers_for_level`).
     """
     if layered:
-        return _load_layered(source if source is not None else gc.JunctionGeometry(), comm, rank)
+        return _load_layered(source if source is not None else gc.JunctionGeometry(), comm, rank, layers)
+    if layers is not None:
+        raise ValueError(f"layers = {layers!r}: only layered meshes have layers (pass layered=True)")
 
     def mesh_on_root():
         with gc.session():
@@ -206,12 +211,15 @@ def _assemble(comm, msh, ct, ft, window: gc.TaggedMesh, geom) -> JunctionMesh:
                         geom=geom)
 
 
-def _load_layered(geom: gc.JunctionGeometry, comm, rank: int) -> JunctionMesh:
+def _load_layered(geom: gc.JunctionGeometry, comm, rank: int, layers: int | None = None) -> JunctionMesh:
     from geometry.layered import build_layered, window_of
+
+    if layers is not None and (isinstance(layers, bool) or not isinstance(layers, (int, np.integer)) or layers < 1):
+        raise ValueError(f"layers = {layers!r}: must be an integer >= 1")
 
     def work():
         with gc.session():
-            m3, fp = build_layered(geom)
+            m3, fp = build_layered(geom, layers)
         return m3, window_of(fp)
 
     m3, window = _on_root(comm, rank, work)

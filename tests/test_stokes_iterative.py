@@ -124,6 +124,29 @@ def test_iterations_do_not_grow_with_the_level(shape):
     assert its[1] <= 1.1 * its[0], its
 
 
+def test_iterations_do_not_grow_with_the_layers_of_a_conforming_section():
+    """The layers of a conforming section collapse at its side walls; the cells there flatten with
+    the layer count. Without the cap on the rough Schur part the iterations grew from 82 (3 layers,
+    level 0) to 105 (7 layers); with it 81 and 82 (bench/stokes_layers.py)."""
+    its = []
+    for layers in (3, 7):
+        ch = load_junction(JunctionGeometry(upper_shape="conforming", lower_shape="conforming", level=0),
+                           layered=True, layers=layers).lower
+        cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA,
+                           StokesOptions(solver="iterative"))
+        its.append(cs.solve().iterations)
+        assert cs.opt.solver == "iterative"
+    assert its[1] <= 1.1 * its[0], its
+
+
+def test_layers_are_checked():
+    g = JunctionGeometry(level=0)
+    with pytest.raises(ValueError, match="layers"):
+        load_junction(g, layered=True, layers=0)
+    with pytest.raises(ValueError, match="layered"):
+        load_junction(g, layers=3)
+
+
 MPI_SCRIPT = """
 from fsi_knot.fluid.stokes import ChannelStokes, StokesOptions
 from fsi_knot.mesh import load_junction

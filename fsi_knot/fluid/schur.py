@@ -11,10 +11,17 @@ For ``K = [[A, Bᵀ], [B, 0]]`` the pressure Schur complement ``S = B A⁻¹ B�
   ``K_φ = ∫ φ ∇p·∇q dx`` over the 3D channel, pressure fixed at the ports.
 
 The preconditioner adds the two inverses (Cahouet-Chabard form) with the weights `W_ROUGH`,
-`W_SMOOTH`: ``Ŝ⁻¹ = 2 alpha diag(B diag(A)⁻¹ Bᵀ)⁻¹ + (eta / 2) K_φ⁻¹``. The diagonal of "selfp"
-gives the rough part its shape (it resolves the wall-floor corner modes better than the mass
-matrix); ``alpha`` scales it to the lumped pressure mass over eta. ``K_φ⁻¹`` is one BoomerAMG
-V-cycle. The quality of ``Ŝ`` does not depend on the mesh size (``bench/stokes_preconditioners.py``),
+`W_SMOOTH`: ``Ŝ⁻¹ = D_r⁻¹ + (eta / 2) K_φ⁻¹`` with the rough part
+``D_r⁻¹ = min(2 alpha diag(B diag(A)⁻¹ Bᵀ)⁻¹, ROUGH_CAP · 2 eta / m)`` (per pressure dof, ``m`` the
+lumped pressure mass). The diagonal of "selfp" gives the rough part its shape (it resolves the
+wall-floor corner modes better than the mass matrix); ``alpha`` scales it to the lumped pressure
+mass over eta. The cap matters where a conforming section's depth goes to zero at the side walls:
+the layers collapse there, the cells next to a side wall flatten in proportion to the layer count,
+and diag(selfp) at their pressure nodes becomes small, so uncapped ``D_r⁻¹`` exceeds ``S⁻¹`` there
+(the largest eigenvalues of ``Ŝ⁻¹ S`` sit within 10 % of the width from the side walls) and the
+MINRES iterations grew with the level (82 / 86 / 107 / 151 at levels 0..3; capped 81 / 82 / 89 on
+the level-0 footprint with 3 / 7 / 11 layers, ``bench/stokes_layers.py``). ``K_φ⁻¹`` is one
+BoomerAMG V-cycle. The quality of ``Ŝ`` does not depend on the mesh size (``bench/stokes_preconditioners.py``),
 unlike that of selfp alone, whose condition number grows as (depth/h)².
 
 ``Ŝ⁻¹`` is symmetric positive definite, so with an SPD velocity V-cycle the block-diagonal
@@ -34,6 +41,11 @@ from . import forms
 # channel: (2, 1/2) needs 88 / 89 MINRES iterations at levels 0 / 1 on the rectangular section and
 # 82 / 86 on the conforming one; (1, 1) 111 / 106 and 94 / 94)
 W_ROUGH, W_SMOOTH = 2.0, 0.5
+# The rough part at most ROUGH_CAP times W_ROUGH eta / m (m: lumped pressure mass). Measured on the
+# level-0 footprint with 3 / 7 / 11 layers: cap 2 -> 85 / 86 / 93 (conforming) and 102 / 112 / 116
+# (rectangular) iterations; cap 4 or 8 -> 81 / 82 / 89 and 88 / 98 / 101; no cap -> 82 / 105 / 149
+# and 88 / 98 / 101
+ROUGH_CAP = 4.0
 
 
 class ThinGapSchur:
@@ -92,6 +104,11 @@ class ThinGapSchur:
         self._amg.setOptionsPrefix("stokes_phi_k_")
         self._amg.setType("hypre")
         self._amg.setFromOptions()
+        # the lumped pressure mass ∫ q dx at the owned pressure rows (the fieldsplit's layout)
+        q = ufl.TestFunctions(W)[1]
+        self._L_mass = dolfinx.fem.form(q * ufl.dx)
+        self._mass = dolfinx.fem.petsc.create_vector(self._L_mass)
+        self._p_rows = is_p.getIndices() - W.dofmap.index_map.local_range[0]
         self._d = None
         self._t = None
 
@@ -126,18 +143,21 @@ class ThinGapSchur:
         Bt2.multTranspose(dinv, d)
         Bt.destroy()
         Bt2.destroy()
-        lumped = self._lumped_mass()
-        alpha = d.sum() / (lumped / self.eta)
+        m = self._lumped_mass()
+        alpha = d.sum() / (self.phi.function_space.mesh.comm.allreduce(m.sum()) / self.eta)
         d.reciprocal()
         d.scale(W_ROUGH * alpha)
+        d.array[:] = np.minimum(d.array, ROUGH_CAP * W_ROUGH * self.eta / m)
         self._d = d
         self._t = d.duplicate()
 
-    def _lumped_mass(self) -> float:
-        """Total pressure-space volume ∫ 1 dx (m³) = sum of the lumped P1 mass."""
-        Q = self.phi.function_space
-        one = dolfinx.fem.Constant(Q.mesh, PETSc.ScalarType(1.0))
-        return Q.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(dolfinx.fem.form(one * ufl.dx(domain=Q.mesh))))
+    def _lumped_mass(self) -> np.ndarray:
+        """Lumped pressure mass ∫ q_i dx (m³) at the owned pressure rows, in the layout of ``is_p``."""
+        with self._mass.localForm() as loc:
+            loc.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(self._mass, self._L_mass)
+        self._mass.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self._mass.array[self._p_rows]
 
     def setUp(self, pc) -> None:   # noqa: N802 (petsc4py protocol); `update` does the work
         pass
