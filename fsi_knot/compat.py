@@ -68,6 +68,18 @@ def mixed_space(mesh, *elements):
     return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(els))
 
 
+def free_petsc_garbage(comm) -> None:
+    """Destroy the PETSc objects whose Python wrappers were collected on ``comm`` (collective).
+
+    petsc4py 3.18 destroys no object when its wrapper goes, not even a serial one: it stashes it
+    for a collective `PETSc.garbage_cleanup` (3.20 destroys serial ones at once). Without this
+    call every temporary matrix or vector stays allocated; a level-3 Stokes point grew by 4 GB.
+    """
+    cleanup = getattr(PETSc, "garbage_cleanup", None)
+    if cleanup is not None:
+        cleanup(comm)
+
+
 def assemble_matrix_into(A, a, bcs, diagonal: float = 1.0) -> None:
     """Reassemble the compiled form ``a`` into the existing matrix ``A`` (Dirichlet rows get ``diagonal``)."""
     A.zeroEntries()

@@ -129,6 +129,7 @@ def quick_estimate(scene: Scene) -> list[dict]:
         eta * (2 * g.margin + (g.lower_width if s == "upper" else g.upper_width)) / flux_factor(scene.device.channel(s))
         for s in ("upper", "lower"))
     e0 = abs(jref.rigid_flow(dp) * R_exact / dp - 1)
+    jref.close()
     lub, _, t_lub = run("lubrication", 0)
     e_lub = abs(lub.Q / ref.Q - 1) + e0
     t0 = time.perf_counter()

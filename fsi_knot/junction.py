@@ -24,7 +24,7 @@ import numpy as np
 
 from geometry.crossing import WINDOW, JunctionGeometry
 
-from .compat import MPI, dolfinx, function_space, ufl
+from .compat import MPI, dolfinx, free_petsc_garbage, function_space, ufl
 from .coupling import Bounds, CouplingOptions, make_accelerator, solve_fixed_point
 from .errors import InputError
 from .fluid.lubrication import ChannelReynolds
@@ -109,6 +109,11 @@ class StokesFluid:
     def min_jacobian(self) -> float:
         return min(s.min_jacobian_ratio() for s in self.solvers.values())
 
+    def close(self) -> None:
+        """Free both channels' PETSc objects (`ChannelStokes.destroy`)."""
+        for cs in self.solvers.values():
+            cs.destroy()
+
     @property
     def num_dofs(self) -> int:
         return sum(s.num_dofs for s in self.solvers.values())
@@ -151,6 +156,9 @@ class LubricationFluid:
 
     def min_jacobian(self) -> float:
         return 1.0   # no moving mesh; see min_gap_ratio
+
+    def close(self) -> None:
+        """Nothing to free early (no PETSc python contexts)."""
 
     @property
     def num_dofs(self) -> int:
@@ -241,6 +249,23 @@ class CoupledJunction:
         log.info("%s junction, level %d: %d fluid dofs, %d membrane dofs, set up in %.1f s", num.fidelity,
                  num.level, self.fluid.num_dofs, self.membrane.num_dofs, self.setup_time)
 
+    def close(self) -> None:
+        """Free the fluid solvers' PETSc objects; the junction cannot solve afterwards.
+
+        A study that builds one junction after another must call it (or use ``with``): otherwise
+        each discarded Stokes junction keeps its meshes and matrices alive.
+        """
+        self.fluid.close()
+        free_petsc_garbage(self.comm)
+        free_petsc_garbage(MPI.COMM_SELF)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
     # ---- one evaluation of the fixed-point map ------------------------------------------------
     def _evaluate(self, dp: float, x: np.ndarray):
         self.zeta.x.array[:] = x
@@ -250,6 +275,7 @@ class CoupledJunction:
         net = self.network.solve(dp, flows["upper"].R, flows["lower"].R)
         q = self.fluid.load(net)
         res = self.membrane.solve(q)
+        free_petsc_garbage(MPI.COMM_SELF)   # the redundant membrane's (and footprints') temporaries
         if not res.converged:
             raise FloatingPointError(f"membrane Newton did not converge (load fraction {res.load_fraction:.3g})")
         return res.zeta.x.array.copy(), net.Q, (net, flows, q, res)

@@ -332,9 +332,14 @@ def _fields_of(junction):
 
 
 def _run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choice=None) -> int:
-    from .fidelity import validity_warnings
     from .junction import CoupledJunction
-    junction = CoupledJunction(spec.scene, comm)
+    with CoupledJunction(spec.scene, comm) as junction:   # frees its PETSc objects before the next run
+        return _sweep(junction, spec, path, comm, store_fields, tick, choice)
+
+
+def _sweep(junction, spec: RunSpec, path: Path, comm, store_fields: bool, tick, choice) -> int:
+    """Solve the points of ``spec`` not yet stored in ``path`` with ``junction``; the number solved."""
+    from .fidelity import validity_warnings
     root = comm.rank == 0
     warnings: list[str] = []
     with h5py.File(path, "a") if root else _nullcontext() as f:

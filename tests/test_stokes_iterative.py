@@ -5,7 +5,7 @@ import pytest
 
 pytestmark = pytest.mark.fem
 
-from fsi_knot.compat import PETSc, dolfinx, ufl
+from fsi_knot.compat import MPI, PETSc, dolfinx, ufl
 from fsi_knot.fluid.stokes import ChannelStokes, StokesOptions, dof_components, without_component_couplings
 from fsi_knot.mesh import load_junction
 from geometry.crossing import WINDOW, JunctionGeometry
@@ -145,6 +145,44 @@ def test_layers_are_checked():
         load_junction(g, layered=True, layers=0)
     with pytest.raises(ValueError, match="layered"):
         load_junction(g, layers=3)
+
+
+def test_dropped_petsc_objects_are_destroyed():
+    """petsc4py 3.18 only stashes an object whose wrapper goes; free_petsc_garbage destroys it."""
+    from fsi_knot.compat import MPI, free_petsc_garbage
+    M = PETSc.Mat().createAIJ((4, 4), nnz=1, comm=MPI.COMM_SELF)
+    one = M.createVecRight()
+    one.set(1.0)
+    M.setDiagonal(one)
+    M.assemble()
+    ksp = PETSc.KSP().create(MPI.COMM_SELF)
+    ksp.setOperators(M)
+    assert M.getRefCount() > 1          # the KSP holds the operator
+    del ksp
+    free_petsc_garbage(MPI.COMM_SELF)
+    assert M.getRefCount() == 1         # ... and is gone
+
+
+def test_closed_junction_frees_its_schur_contexts():
+    """The Schur context sits in a PETSc python PC, out of the garbage collector's sight: a
+    discarded junction kept both channels' meshes and matrices (0.7 GB at level 1) until close()."""
+    import dataclasses
+    import gc
+
+    from fsi_knot.fluid.schur import ThinGapSchur
+    from fsi_knot.junction import CoupledJunction
+    from fsi_knot.scene import Scene
+
+    gc.collect()
+    before = sum(isinstance(o, ThinGapSchur) for o in gc.get_objects())
+    s = Scene.paper("rectangular")
+    s = s.replace(numerics=dataclasses.replace(s.numerics, fidelity="stokes", level=0, stokes_solver="iterative"))
+    with CoupledJunction(s, MPI.COMM_SELF) as j:
+        j.fluid.solve()
+        assert sum(isinstance(o, ThinGapSchur) for o in gc.get_objects()) == before + 2
+    del j
+    gc.collect()
+    assert sum(isinstance(o, ThinGapSchur) for o in gc.get_objects()) == before
 
 
 MPI_SCRIPT = """

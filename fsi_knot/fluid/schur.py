@@ -137,7 +137,11 @@ class ThinGapSchur:
         Bt = A.createSubMatrix(self.is_u, self.is_p)
         ai, aj, av = Bt.getValuesCSR()
         Bt2 = PETSc.Mat().createAIJ(Bt.getSizes(), csr=(ai, aj, av * av), comm=A.comm)
-        dinv = A.createSubMatrix(self.is_u, self.is_u).getDiagonal()
+        diag_a = A.getDiagonal()      # (a temporary velocity submatrix here leaked its memory)
+        sub = diag_a.getSubVector(self.is_u)
+        dinv = sub.copy()
+        diag_a.restoreSubVector(self.is_u, sub)
+        diag_a.destroy()
         dinv.reciprocal()
         d = Bt2.createVecRight()
         Bt2.multTranspose(dinv, d)
@@ -158,6 +162,14 @@ class ThinGapSchur:
         dolfinx.fem.petsc.assemble_vector(self._mass, self._L_mass)
         self._mass.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         return self._mass.array[self._p_rows]
+
+    def destroy(self, pc=None) -> None:
+        """Free the PETSc objects of this context (also the petsc4py hook, called when the PC goes)."""
+        for name in ("_ksp_phi", "_amg", "_A_phi", "_K_Q", "_K", "_b_phi", "_mass", "_d", "_t", "_perm"):
+            obj = getattr(self, name)
+            if obj is not None:
+                obj.destroy()
+                setattr(self, name, None)
 
     def setUp(self, pc) -> None:   # noqa: N802 (petsc4py protocol); `update` does the work
         pass

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compat import (MPI, PETSc, assemble_matrix_into, assemble_rhs_into, cell_dofs, dolfinx, function_space,
+from ..compat import (MPI, PETSc, assemble_matrix_into, assemble_rhs_into, cell_dofs, dolfinx, free_petsc_garbage,
+                      function_space,
                       mixed_space, owned_from_cells, ufl)
 from ..errors import InputError
 from . import forms
@@ -207,6 +208,22 @@ class ChannelStokes:
         local = float(np.min(dets(self.mesh.geometry.x) / dets(self.x_ref))) if ncells else np.inf
         return self.comm.allreduce(local, op=MPI.MIN)
 
+    def destroy(self) -> None:
+        """Free the solver's PETSc objects now.
+
+        Needed: the Schur context is held by a PETSc "python" PC, out of sight of Python's garbage
+        collector, and it keeps the channel mesh, spaces and matrices alive (about 0.7 GB per
+        level-1 junction that a study discarded).
+        """
+        if self._ksp is not None:
+            self._ksp.destroy()
+        if self._schur is not None:
+            self._schur.destroy()
+        for m in (self.K, self._P):
+            if m is not None:
+                m.destroy()
+        self._ksp = self._schur = self.K = self._P = None
+
     # ---- solve --------------------------------------------------------------------------------------
     def _assemble(self):
         if self.K is None:        # first time: dolfinx's pattern, then the reduced copy
@@ -336,6 +353,7 @@ class ChannelStokes:
             raise RuntimeError(f"Stokes solver failed (reason {self._ksp.getConvergedReason()})")
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         self._dirty = False
+        free_petsc_garbage(self.comm)      # this solve's temporaries (collective, like the solve)
         red = lambda f: self.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM)
         return UnitFlow(Q_in=red(self._q_in), Q_out=red(self._q_out), energy=red(self._energy),
                         dissipation=red(self._diss), iterations=iterations, factorized=factorized,
