@@ -88,11 +88,13 @@ def assemble_matrix_into(A, a, bcs, diagonal: float = 1.0) -> None:
 
 
 def assemble_rhs_into(b, L, a, bcs) -> None:
-    """Reassemble ``L`` into the existing vector ``b``, lifted by ``a`` and with ``bcs`` set."""
+    """Reassemble ``L`` into the existing vector ``b``, lifted by ``a`` (None: no lifting) and with
+    ``bcs`` set."""
     with b.localForm() as loc:
         loc.set(0.0)
     dolfinx.fem.petsc.assemble_vector(b, L)
-    dolfinx.fem.petsc.apply_lifting(b, [a], bcs=[bcs])
+    if a is not None:
+        dolfinx.fem.petsc.apply_lifting(b, [a], bcs=[bcs])
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     dolfinx.fem.petsc.set_bc(b, bcs)
 

@@ -13,8 +13,9 @@ from geometry.crossing import WINDOW, JunctionGeometry
 ETA = 0.9e-3
 
 
-def lower_channel(level, shape="rectangular", solver="iterative"):
-    ch = load_junction(JunctionGeometry(upper_shape=shape, lower_shape=shape, level=level), layered=True).lower
+def lower_channel(level, shape="rectangular", solver="iterative", layers=None):
+    ch = load_junction(JunctionGeometry(upper_shape=shape, lower_shape=shape, level=level), layered=True,
+                       layers=layers).lower
     return ch, ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA,
                              StokesOptions(solver=solver))
 
@@ -130,10 +131,7 @@ def test_iterations_do_not_grow_with_the_layers_of_a_conforming_section():
     level 0) to 105 (7 layers); with it 81 and 82 (bench/stokes_layers.py)."""
     its = []
     for layers in (3, 7):
-        ch = load_junction(JunctionGeometry(upper_shape="conforming", lower_shape="conforming", level=0),
-                           layered=True, layers=layers).lower
-        cs = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, [ch.wall, WINDOW], ETA,
-                           StokesOptions(solver="iterative"))
+        _, cs = lower_channel(0, "conforming", layers=layers)
         its.append(cs.solve().iterations)
         assert cs.opt.solver == "iterative"
     assert its[1] <= 1.1 * its[0], its

@@ -96,7 +96,8 @@ class ThinGapSchur:
         self._K_Q = dolfinx.fem.petsc.create_matrix(self._a_k)
         q_global = Q.dofmap.index_map.local_to_global(cell_dofs(Q))
         q_of_w = owned_from_cells(W, cell_dofs(W.sub(1)), q_global, fill=-1.0)
-        q_of_p = q_of_w[is_p.getIndices() - W.dofmap.index_map.local_range[0]]
+        self._p_rows = is_p.getIndices() - W.dofmap.index_map.local_range[0]   # owned W rows, local
+        q_of_p = q_of_w[self._p_rows]
         assert np.all(q_of_p >= 0)
         self._perm = PETSc.IS().createGeneral(q_of_p.astype(np.int32), comm=comm)
         self._K = None
@@ -108,7 +109,6 @@ class ThinGapSchur:
         q = ufl.TestFunctions(W)[1]
         self._L_mass = dolfinx.fem.form(q * ufl.dx)
         self._mass = dolfinx.fem.petsc.create_vector(self._L_mass)
-        self._p_rows = is_p.getIndices() - W.dofmap.index_map.local_range[0]
         self._d = None
         self._t = None
 
@@ -157,10 +157,7 @@ class ThinGapSchur:
 
     def _lumped_mass(self) -> np.ndarray:
         """Lumped pressure mass ∫ q_i dx (m³) at the owned pressure rows, in the layout of ``is_p``."""
-        with self._mass.localForm() as loc:
-            loc.set(0.0)
-        dolfinx.fem.petsc.assemble_vector(self._mass, self._L_mass)
-        self._mass.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        assemble_rhs_into(self._mass, self._L_mass, None, [])
         return self._mass.array[self._p_rows]
 
     def destroy(self, pc=None) -> None:

@@ -47,10 +47,10 @@ DIRECT_LIMIT = 150_000
 # interpolation: 5/6 CG iterations to 1e-8 on the velocity block alone at levels 0/1, GAMG 14/23)
 # and the thin-gap Schur approximation of fsi_knot/fluid/schur.py on the pressure (installed by
 # ChannelStokes unless -stokes_fieldsplit_p_pc_type is given). The iteration count does not grow
-# with the level: 88/89/89/88 on the rectangular lower channel at levels 0-3 (conforming 82/86/107
-# at levels 0-2). The previous default, FGMRES with an upper Schur factorisation and "selfp",
-# needed 27/41/57/84, because selfp's condition number grows as (depth/h)^2. See README
-# "Performance" and bench/stokes_preconditioners.py.
+# with the level: 88/89/89/88 on the rectangular lower channel at levels 0-3, 81/83/86/90 on the
+# conforming one (82/86/107/151 before schur.ROUGH_CAP). The previous default, FGMRES with an
+# upper Schur factorisation and "selfp", needed 27/41/57/84, because selfp's condition number
+# grows as (depth/h)^2. See README "Performance" and bench/stokes_preconditioners.py.
 ITERATIVE_OPTIONS = {
     "ksp_type": "minres",
     "pc_fieldsplit_type": "additive",
