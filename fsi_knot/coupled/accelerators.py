@@ -50,11 +50,14 @@ class CouplingOptions:
         Converging iterations gain far more than 20 % per window; a residual floor (e.g. a
         contact set that keeps switching) gains nothing, so this only saves futile work.
     floor : a stagnated iteration whose residual floor is at most ``floor`` and whose scalar
-        output (Q) has settled, spreading by at most ``tol`` (relative) over the whole stall
-        window, is converged in Q: it is accepted, with the floor in its message. A contact line
-        that moves by a dof between iterations makes such a floor in the deflection (measured
-        1.7e-5 to 2.4e-4 with the neo-Hookean membrane on a channel floor) while Q stays within
-        1e-6; 0 disables.
+        output (Q) has settled, spreading by at most ``max(tol, floor_q)`` (relative) over the
+        whole stall window, is converged in Q: it is accepted, with the floor and the spread in
+        its message (the spread is the point's iteration error in Q). A contact line that moves
+        by a dof between iterations makes such a floor in the deflection (measured 1.7e-5 to
+        2.6e-4 with the neo-Hookean membrane on a channel floor) while Q stays within 1e-6
+        (lubrication) to 5e-5 (Stokes, and the rectifier's compressed channel); 0 disables.
+    floor_q : the largest Q spread accepted at a floor (1e-4: twenty times below the level-0
+        discretisation error of Q, docs/models.md "Speed and accuracy").
     """
 
     method: str = _NUMERICS.coupling
@@ -66,6 +69,7 @@ class CouplingOptions:
     max_columns: int = 40
     stall_window: int = 15
     floor: float = 1e-3
+    floor_q: float = 1e-4
 
     def __post_init__(self):
         for name, key in (
@@ -255,7 +259,11 @@ def solve_fixed_point(
             if recent > 0.8 * before:
                 Qs = np.array([h.Q for h in history[-w:]])
                 spread = float(np.ptp(Qs) / max(np.abs(Qs).mean(), 1e-300))
-                if recent <= options.floor and spread <= options.tol and (accept is None or accept(out)):
+                if (
+                    recent <= options.floor
+                    and spread <= max(options.tol, options.floor_q)
+                    and (accept is None or accept(out))
+                ):
                     return FixedPointResult(
                         x_tilde,
                         True,

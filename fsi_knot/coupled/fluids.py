@@ -204,7 +204,10 @@ class NavierStokesFluid(StokesFluid):
     FORCING = 1e-2  # more Newton steps while the residual is above this: a secant needs a sane state
     MAX_ROUNDS = 8  # network + Newton rounds per response
     BACKTRACKS = 4  # halvings of a channel step that did not reduce its residual
-    ns_options = NSOptions()
+    # the backflow term on each channel's downstream port: from ~16 kPa on the conforming junction
+    # the jet behind the window re-enters the meshed outlet, where the plain do-nothing port lets
+    # kinetic energy in and the coupling stalls (docs/models.md, "Navier–Stokes")
+    ns_options = NSOptions(backflow=1.0)
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
         super().__init__(scene, geom, comm)

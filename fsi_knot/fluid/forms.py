@@ -79,7 +79,8 @@ def navier_stokes_residual(
     conditions of the solver, not terms of this form. With ``rho = 0`` it is `stokes_bilinear`
     applied to ``w`` minus `port_load`.
 
-    ``backflow`` (0 = off, 1 = full; one number for all ports or one per port) adds the
+    ``backflow`` (0 = off, 1 = full; one number for all ports or one per port, numbers or
+    Constants) adds the
     directional stabilisation of ports where fluid re-enters (Braack & Mucha 2014): it removes the
     kinetic energy that the do-nothing condition lets in through inflow parts of a port, and
     vanishes where ``u·n >= 0``. Meant for outlets: on an inlet, where ``u·n < 0`` everywhere, it
@@ -110,7 +111,7 @@ def navier_stokes_residual(
         n = ufl.FacetNormal(ds_ports[0].ufl_domain())
         for ds, p_port, beta in zip(ds_ports, p_ports, factors):
             F += p_port * ufl.inner(v, n) * ds
-            if beta:
+            if not (isinstance(beta, (int, float)) and beta == 0):  # a number or a Constant
                 un = ufl.inner(u, n)
                 F -= beta * 0.5 * rho * 0.5 * (un - abs(un)) * ufl.inner(u, v) * ds
     return F

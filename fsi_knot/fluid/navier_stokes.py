@@ -36,9 +36,12 @@ Two treatments of the upstream port (`NSOptions.inlet`):
 **Backflow.** Where fluid re-enters through the downstream port, the do-nothing condition lets
 kinetic energy in and Newton can fail. The verification problems and the undeformed junction
 channels have none; `NSOptions.backflow` = 1 adds the directional stabilisation
-``-(rho/2) min(u·n, 0) u·v`` on the downstream port (Braack & Mucha 2014), which vanishes where
-the flow leaves (off by default). It is not applied on the upstream port, where it would remove
-half the dynamic pressure (inconsistent with developed flow).
+``-(rho/2) min(u·n, 0) u·v`` on the downstream port of the current flow direction (the outlet
+for ``Δp >= 0``, the inlet below; Braack & Mucha 2014), which vanishes where the flow leaves (off
+by default here; the coupled junction switches it on, docs/models.md "Navier–Stokes"). It is
+never applied on the upstream port, where it would remove half the dynamic pressure
+(inconsistent with developed flow). Its work ``-(rho/2) ∫ min(u·n, 0)|u|² >= 0`` enters the
+discrete energy identity below.
 
 **First inertial correction** (reciprocal theorem; used by the Re-scaling tests). At fixed
 ``Δp`` write ``u = u_S + u_1 + O(rho²)``, ``u_1 = O(rho)``: ``-eta Δu_1 + ∇p_1 = -rho (u_S·∇)u_S``,
@@ -125,7 +128,7 @@ class NSOptions:
     divergence: float = 1e4  # a Newton run stops when |F| exceeds this times its starting value
     backtracks: int = 4  # halvings of a Newton step that does not reduce |F| (0: plain Newton)
     inlet: str = "developed"  # "developed" (inflow profile = Stokes port profile x a free amplitude) or "do-nothing"
-    backflow: float = 0.0  # directional backflow stabilisation on the outlet (0 off, 1 full)
+    backflow: float = 0.0  # directional backflow stabilisation on the downstream port (0 off, 1 full)
     skew: bool = False  # Temam's skew-symmetric convective form instead of (∇u u)·v
 
     def __post_init__(self):
@@ -200,6 +203,12 @@ class ChannelNavierStokes:
         ports = (ds(inlet), ds(outlet))
         self._p_in = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
         p_out = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))  # the gauge
+        # backflow factors of (inlet, outlet): on the downstream port of the current flow direction
+        self._beta = (
+            dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0)),
+            dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0)),
+        )
+        backflow = self._beta if self.opt.backflow else 0.0
         self.w = dolfinx.fem.Function(self.W)
         F = forms.navier_stokes_residual(
             self.w,
@@ -208,7 +217,7 @@ class ChannelNavierStokes:
             self.density,
             ports,
             (self._p_in, p_out),
-            backflow=(0.0, self.opt.backflow),
+            backflow=backflow,
             skew=self.opt.skew,
         )
         self._newton = NewtonSystem(F, self.w, self.bcs, prefix="ns_")
@@ -226,7 +235,10 @@ class ChannelNavierStokes:
                 forms.kinetic_energy_flux(u, self.density, ds(inlet))
                 + forms.kinetic_energy_flux(u, self.density, ds(outlet))
             ),
-            "backflow_work": compile_(forms.backflow_work(u, self.density, ds(outlet), self.opt.backflow)),
+            "backflow_work": compile_(
+                forms.backflow_work(u, self.density, ds(inlet), self._beta[0])
+                + forms.backflow_work(u, self.density, ds(outlet), self._beta[1])
+            ),
         }
         # the outlet flux as a linear functional of w (a vector: Q_out = q·w), for `stage_step`
         self._q_form = compile_(forms.flux(ufl.split(ufl.TestFunction(self.W))[0], ds(outlet)))
@@ -319,6 +331,9 @@ class ChannelNavierStokes:
     # ---- state --------------------------------------------------------------------------------------
     def _set_dp(self, dp: float) -> None:
         self._p_in.value = dp
+        down = 1 if dp >= 0 else 0  # the downstream port: the outlet for dp >= 0, else the inlet
+        self._beta[down].value = self.opt.backflow
+        self._beta[1 - down].value = 0.0
 
     def _load_state(self, dp_from: float, values: np.ndarray | None, dp_to: float) -> None:
         """w = values scaled from Δp ``dp_from`` to ``dp_to`` (zero state when None or dp_from == 0)."""

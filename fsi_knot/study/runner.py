@@ -134,7 +134,7 @@ def run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choic
                     fields,
                     warnings=new,
                     failure=r.message if not r.converged else None,
-                    note=r.message if r.converged and r.substeps else None,
+                    note=r.message if r.converged and r.message != "converged" else None,
                 )
             done += 1
             tick(1, spec, r)

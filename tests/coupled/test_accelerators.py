@@ -137,8 +137,9 @@ def test_slow_but_steady_convergence_is_not_called_stagnation():
 
 def test_a_floor_with_a_settled_flow_is_converged_in_q():
     """A deflection that keeps switching by 1e-5 (a contact line moving by a dof) while the scalar
-    output has settled: accepted as converged in Q, with the floor in the message; the same floor
-    with a flow that still moves, or a floor above `floor`, stays failed."""
+    output has settled to within `floor_q`: accepted as converged in Q, with the floor and the
+    spread in the message; the same floor with a flow that moves by more than `floor_q`, or a
+    floor above `floor`, stays failed."""
     calls = [0]
 
     def G(x, q_noise=0.0, amp=1e-5):
@@ -152,7 +153,11 @@ def test_a_floor_with_a_settled_flow_is_converged_in_q():
     res = solve_fixed_point(G, np.zeros(4), make_accelerator(opt), opt)
     assert res.converged and "converged in Q" in res.message and "floor" in res.message
     assert np.allclose(res.x, 2.0, atol=1e-4)
-    moving = solve_fixed_point(lambda x: G(x, q_noise=1e-6), np.zeros(4), make_accelerator(opt), opt)
-    assert not moving.converged and "stagnated" in moving.message
+    settled = solve_fixed_point(lambda x: G(x, q_noise=1e-4), np.zeros(4), make_accelerator(opt), opt)
+    assert settled.converged and "spread 6.7e-05" in settled.message  # 2e-4 / 3 < floor_q = 1e-4
+    moving = solve_fixed_point(lambda x: G(x, q_noise=2e-4), np.zeros(4), make_accelerator(opt), opt)
+    assert not moving.converged and "stagnated" in moving.message  # 4e-4 / 3 > floor_q
+    strict = CouplingOptions(method="constant", omega=1.0, tol=1e-8, max_iterations=500, floor_q=0.0)
+    assert not solve_fixed_point(lambda x: G(x, q_noise=1e-6), np.zeros(4), make_accelerator(strict), strict).converged
     high = solve_fixed_point(lambda x: G(x, amp=1e-2), np.zeros(4), make_accelerator(opt), opt)
     assert not high.converged and "stagnated" in high.message

@@ -24,6 +24,7 @@ exact flows, discrete identities, and the low-Reynolds-number limit.
   ``-∫ rho (∇u_S u_S)·u_S / (Δp Q_S)``.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -248,6 +249,35 @@ def test_backflow_term_is_inactive_without_backflow(asymmetric):
         out.append(f.Q_out)
         ns.destroy()
     assert out[1] == pytest.approx(out[0], rel=1e-12)
+
+
+def test_backflow_term_acts_on_the_downstream_port_in_either_direction():
+    """A contraction run backwards is a sudden expansion whose recirculation reaches the
+    downstream port (here the port tagged inlet) at Re ~ 200: the backflow term works there
+    (> 0) and only there, so the mesh mirrored about x = 0 (ports swapped) with the flow forward
+    gives exactly the opposite flux; the discrete energy identity includes its work. Forward
+    through the contraction nothing re-enters and the term is idle."""
+    with gb.session():
+        tm = gb.constricted_channel(length=3.0, bump_height=0.5, rise=0.15, fall=math.inf, size=0.06)
+    swap = {gb.INLET: gb.OUTLET, gb.OUTLET: gb.INLET}
+    image = dataclasses.replace(
+        tm,
+        points=tm.points * np.array([-1.0, 1.0]),
+        cells=tm.cells[:, ::-1],
+        facet_values=np.array([swap.get(int(v), int(v)) for v in tm.facet_values], np.int32),
+    )
+    a, b, plain = channel(tm, backflow=1.0), channel(image, backflow=1.0), channel(tm)
+    dp = 100.0 / a.stokes(1.0).Q_out  # Re = Q/nu ~ 200 backwards
+    back, mirrored, without = a.solve(-dp), b.solve(dp), plain.solve(-dp)
+    assert back.converged and mirrored.converged and without.converged
+    assert back.backflow_work > 1e-3 * back.power and without.backflow_work == 0.0  # measured 1.6e-3
+    assert back.Q_out == pytest.approx(-mirrored.Q_out, rel=1e-11)
+    assert back.Q_out / without.Q_out - 1 > 1e-2  # measured +4.4 %: the term changes the flow where fluid re-enters
+    assert back.power == pytest.approx(back.energy + back.convective_work + back.backflow_work, rel=1e-10)
+    forward = a.solve(dp)
+    assert forward.converged and forward.backflow_work == 0.0
+    for s in (a, b, plain):
+        s.destroy()
 
 
 # ---- the Newton interface ----------------------------------------------------------------------
