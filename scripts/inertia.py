@@ -16,36 +16,40 @@ from fsi_knot.results.reader import check_integrity, open_results, read_curve, r
 from fsi_knot.results.runs import dataset, n_done_of
 
 ap = argparse.ArgumentParser()
-ap.add_argument("h5")
+ap.add_argument("h5", nargs="+", help="study files; the points of the same scene, level and fidelity are merged")
 ap.add_argument("--plot", default="results/inertia.png")
 a = ap.parse_args()
-check_integrity(a.h5)
+for path in a.h5:
+    check_integrity(path)
 
 
 def ml(q):
     return float(convert(q, "ml/min"))
 
 
-pairs = {}
-with open_results(a.h5) as f:
-    for path in run_paths(f):
-        run = path.split("/", 1)[1]
-        c = read_curve(f, run)
-        re = dataset(f[path], "reynolds", n_done_of(f[path])) if "reynolds" in f[path] else np.full(len(c.dp), np.nan)
-        pairs.setdefault((run.split("/")[0], c.level), {})[c.fidelity] = (c, re)
+# (scene, level) -> fidelity -> {dp: (Q, converged, window Re')}; the first file wins a duplicate
+points = {}
+for h5 in a.h5:
+    with open_results(h5) as f:
+        for path in run_paths(f):
+            run = path.split("/", 1)[1]
+            c = read_curve(f, run)
+            n = n_done_of(f[path])
+            re = dataset(f[path], "reynolds", n) if "reynolds" in f[path] else np.full(len(c.dp), np.nan)
+            d = points.setdefault((run.split("/")[0], c.level), {}).setdefault(c.fidelity, {})
+            for i, dp in enumerate(c.dp):
+                d.setdefault(float(dp), (float(c.Q[i]), bool(c.converged[i]), float(re[i])))
 
 curves = []
-for (scene, level), d in sorted(pairs.items()):
+for (scene, level), d in sorted(points.items()):
     if "stokes" not in d or "navier-stokes" not in d:
         continue
-    (s, re), (n, _) = d["stokes"], d["navier-stokes"]
+    s, n = d["stokes"], d["navier-stokes"]
     rows, first = [], math.nan
-    for i, dp in enumerate(s.dp):
-        j = np.flatnonzero(np.isclose(n.dp, dp))
-        if dp == 0 or not len(j):
+    for dp in sorted(s):
+        if dp == 0 or dp not in n:
             continue
-        ok_s, ok_n = bool(s.converged[i]), bool(n.converged[j[0]])
-        qs, qn = s.Q[i], n.Q[j[0]]
+        (qs, ok_s, re), (qn, ok_n, _) = s[dp], n[dp]
         diff = qn / qs - 1 if ok_s and ok_n else math.nan
         if abs(diff) > 0.01 and math.isnan(first):
             first = dp
@@ -55,10 +59,10 @@ for (scene, level), d in sorted(pairs.items()):
                 f"{ml(qs):.4g}" if ok_s else "failed",
                 f"{ml(qn):.4g}" if ok_n else "failed",
                 "-" if math.isnan(diff) else f"{diff:+.2e}",
-                f"{re[i]:.3g}",
+                f"{re:.3g}",
             ]
         )
-        curves.append((scene, level, dp, qs, qn, diff, re[i]))
+        curves.append((scene, level, dp, qs, qn, diff, re))
     print(f"{scene} level {level}: Navier-Stokes against Stokes")
     print(table(["dp [kPa]", "Q Stokes [ml/min]", "Q Navier-Stokes [ml/min]", "NS/Stokes - 1", "window Re'"], rows))
     print("difference passes 1 % at " + ("no pressure" if math.isnan(first) else f"{first / 1e3:g} kPa"))

@@ -46,6 +46,8 @@ LADDER = (
     ("stokes", 1),
     ("stokes", 2),
 )
+#: measured Navier-Stokes rungs a trade-off summary may hold (`with_inertia` fills the others in)
+NS_RUNGS = (("navier-stokes", 0), ("navier-stokes", 1), ("navier-stokes", 2))
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,11 @@ def choose_fidelity(scene: Scene, summary: dict | None = None, estimate: bool = 
     tol = scene.numerics.Q_tol
     data = (summary if summary is not None else load_summary()).get(_scene_shape(scene))
     if data:
-        cands = [{"fidelity": f, "level": l, **data[_rung_name(f, l)]} for f, l in LADDER if _rung_name(f, l) in data]
+        cands = [
+            {"fidelity": f, "level": l, **data[_rung_name(f, l)]}
+            for f, l in LADDER + NS_RUNGS
+            if _rung_name(f, l) in data
+        ]
         source = "trade-off data (fsi_knot/data/tradeoff_summary.json)"
     elif estimate:
         cands = quick_estimate(scene)
@@ -149,19 +155,22 @@ def with_inertia(scene: Scene, cands: list[dict]) -> list[dict]:
     """The candidates with the inertia the Stokes-flow rungs neglect: its estimated effect at the
     scene's largest pressure (`fsi_knot.analysis.validity.inertia_effect` of the window Reynolds
     number of the rigid flow, an upper bound) added to their error, and a ``navier-stokes`` rung
-    beside each Stokes level, with that level's discretisation error and `NS_TIME_FACTOR` its time."""
+    at each Stokes level: the measured one where the trade-off data have it (its error against
+    the Navier-Stokes reference, its time), else that Stokes level's discretisation error and
+    `NS_TIME_FACTOR` its time."""
     from .validity import inertia_effect, inertia_shapes, reduced_reynolds
 
     sweep = scene.pressure.dp
     dp = float(abs(sweep).max()) if len(sweep) else 0.0
     re = reduced_reynolds(scene, rigid_flow_estimate(scene, dp)) if dp > 0 else 0.0
     e_inertia = inertia_effect(re, inertia_shapes(scene))
-    out = []
+    measured = {c["level"]: c for c in cands if c["fidelity"] == "navier-stokes"}
+    out = [{**c, "inertia": 0.0, "measured": True} for c in measured.values()]
     for c in cands:
         if c["fidelity"] == "navier-stokes":
             continue
         out.append({**c, "error": float(c["error"] + e_inertia), "inertia": float(e_inertia)})
-        if c["fidelity"] == "stokes":
+        if c["fidelity"] == "stokes" and c["level"] not in measured:
             out.append({**c, "fidelity": "navier-stokes", "time": float(c["time"] * NS_TIME_FACTOR), "inertia": 0.0})
     return out
 

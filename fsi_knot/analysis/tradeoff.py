@@ -7,6 +7,12 @@ of the reference family is judged against a reference built **without it**; ever
 against the reference of all levels. Where the levels do not converge monotonically (oscillating
 or diverging differences, an observed order out of range) the reference is the finest value, the
 rows say ``not asymptotic`` and no order or extrapolation is claimed.
+
+The Navier-Stokes rungs solve other physics, so they are judged against a reference of their own:
+the Stokes reference (without their level) times the inertia ratio ``Q_NS / Q_S`` measured at
+another Navier-Stokes level (the finest other one; same meshes for both fluids). Its error is
+thus that level's discretisation error plus the change of the inertia ratio between the levels;
+a Navier-Stokes level with no other one to take the ratio from has no reference (no rows).
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from .gci import FS_THREE, FS_TWO, GridConvergence, grid_convergence
 
 #: the rung family whose levels make the reference
 REFERENCE_FIDELITY = "stokes"
+#: judged against the reference times its own ratio to the reference family at another level
+INERTIA_FIDELITY = "navier-stokes"
 
 
 @dataclass
@@ -157,17 +165,30 @@ def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
             "h": [levels[lv].h for lv in full.levels],
             "nominal_h": any(levels[lv].nominal_h for lv in full.levels),
         }
+        stokes = {r.level: r for r in rungs if r.fidelity == REFERENCE_FIDELITY}
+        inertial = {r.level: r for r in rungs if r.fidelity == INERTIA_FIDELITY and r.level in stokes}
         for r in rungs:
-            exclude = r.level if r.fidelity == REFERENCE_FIDELITY else None
+            exclude = r.level if r.fidelity in (REFERENCE_FIDELITY, INERTIA_FIDELITY) else None
             if exclude not in cache:
                 cache[exclude] = build_reference(levels, exclude)
             ref = cache[exclude]
+            ratio_level = None
+            if r.fidelity == INERTIA_FIDELITY:
+                others = [lv for lv in inertial if lv != r.level]
+                if not others:
+                    continue
+                ratio_level = max(others)
             for i, p in enumerate(r.dp):
                 if ref is None:
                     continue
                 k = ref.at(p)
                 gq, gz = ref.Q[k], ref.zeta[k]
-                ez = abs(r.zeta[i] / gz.reference - 1) if r.fidelity != "reduced" else math.nan
+                q_ref, z_ref, label = gq.reference, gz.reference, ""
+                if ratio_level is not None:
+                    rq, rz = inertia_ratio(inertial[ratio_level], stokes[ratio_level], p)
+                    q_ref, z_ref = q_ref * rq, z_ref * rz
+                    label = f" x NS/Stokes L{ratio_level}"
+                ez = abs(r.zeta[i] / z_ref - 1) if r.fidelity != "reduced" else math.nan
                 rows.append(
                     TradeoffRow(
                         shape,
@@ -176,18 +197,25 @@ def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
                         r.level,
                         float(p),
                         float(r.Q[i]),
-                        float(abs(r.Q[i] / gq.reference - 1)),
+                        float(abs(r.Q[i] / q_ref - 1)),
                         float(ez),
                         float(r.time[i]),
                         r.dofs,
                         int(r.iterations[i]),
                         r.h,
-                        f"{REFERENCE_FIDELITY} " + ",".join(f"L{lv}" for lv in ref.levels),
+                        f"{REFERENCE_FIDELITY} " + ",".join(f"L{lv}" for lv in ref.levels) + label,
                         gq.status,
                         gq.gci,
                     )
                 )
     return rows, refs
+
+
+def inertia_ratio(ns: Rung, st: Rung, dp: float) -> tuple[float, float]:
+    """``(Q_NS/Q_S, zeta_NS/zeta_S)`` of two runs at the same level at the pressure nearest ``dp``
+    (NaN where either point failed)."""
+    i, j = int(np.argmin(np.abs(ns.dp - dp))), int(np.argmin(np.abs(st.dp - dp)))
+    return float(ns.Q[i] / st.Q[j]), float(ns.zeta[i] / st.zeta[j])
 
 
 def summary(rows: list[TradeoffRow]) -> dict:

@@ -10,6 +10,7 @@ A study file (TOML; scene paths relative to it, or the names of shipped scenes):
     fields = true                     # store deflection / load maps per point (for browse)
     knots = ["[12]", "[1342]"]        # optional: each scene's knot replaced by each of these
     max_units = {stokes = 2}          # optional: a fidelity runs only knots of at most that many units
+    max_level = {navier-stokes = 1}   # optional: a fidelity runs only the levels up to that one
 
     [pressure]                        # optional: replaces every scene's sweep
     min = "0 kPa"
@@ -51,7 +52,7 @@ from ..core.scene import (
 )
 from ..results.schema import run_path
 
-_STUDY_KEYS = ("name", "scenes", "fidelities", "levels", "fields", "knots", "max_units")
+_STUDY_KEYS = ("name", "scenes", "fidelities", "levels", "fields", "knots", "max_units", "max_level")
 
 
 @dataclass(frozen=True)
@@ -170,6 +171,13 @@ def load_study(path: str | Path) -> Study:
         if f not in fids:
             raise InputError(f"study.max_units: {f!r} is not one of the study's fidelities ({', '.join(fids)})")
         check_value(f"study.max_units.{f}", n, {"integer": True, "ge": 1, "le": 8})
+    max_level = st.get("max_level", {})
+    if not isinstance(max_level, dict):
+        raise InputError(f"study.max_level = {max_level!r}: must be a table fidelity -> mesh level")
+    for f, n in max_level.items():
+        if f not in fids:
+            raise InputError(f"study.max_level: {f!r} is not one of the study's fidelities ({', '.join(fids)})")
+        check_value(f"study.max_level.{f}", n, LEVEL_META)
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise InputError("[grid] must be a table of dotted keys -> lists")
@@ -205,6 +213,8 @@ def load_study(path: str | Path) -> Study:
                 if n_units > max_units.get(fid, n_units):
                     continue
                 for level in [-1] if fid in ("reduced", "auto") else levels:
+                    if level > max_level.get(fid, level):
+                        continue
                     dd = copy.deepcopy(d)
                     if fid != "reduced":
                         dd.setdefault("numerics", {}).update({"fidelity": fid, "level": max(level, 0)})

@@ -55,7 +55,7 @@ def curves(
     return save(fig, out)
 
 
-_FIDELITY_CMAPS = {"lubrication": "Blues", "stokes": "Oranges"}
+_FIDELITY_CMAPS = {"lubrication": "Blues", "stokes": "Oranges", "navier-stokes": "Reds"}
 _LEVEL_MARKERS = ("o", "s", "^", "D", "v", "P", "*")
 
 

@@ -67,6 +67,19 @@ def test_the_ladder_climbs_to_inertia_when_the_budget_requires_it():
     assert max_reynolds(0.02, ("conforming", "rectangular")) == max_reynolds(0.02, "rectangular")
 
 
+def test_measured_navier_stokes_rungs_replace_the_estimated_ones():
+    """Trade-off data with a measured Navier-Stokes level: that rung keeps its measured error and
+    time (here worse than the Stokes level's discretisation error, so the next level is chosen);
+    levels without data are still estimated from Stokes."""
+    data = {"conforming": {**SUMMARY["conforming"], "navier-stokes_L0": {"error": 0.03, "time": 31.0}}}
+    c = choose_fidelity(scene(0.02, dp_max=40e3), data)
+    by = {(x["fidelity"], x["level"]): x for x in c.candidates}
+    assert by[("navier-stokes", 0)]["error"] == 0.03 and by[("navier-stokes", 0)]["time"] == 31.0
+    assert by[("navier-stokes", 0)]["measured"] and "measured" not in by[("navier-stokes", 1)]
+    assert len([x for x in c.candidates if x["fidelity"] == "navier-stokes"]) == 2
+    assert (c.fidelity, c.level) == ("navier-stokes", 1) and by[("navier-stokes", 1)]["error"] == 0.003
+
+
 def test_unreachable_tolerance_takes_the_most_accurate_and_says_so():
     c = choose_fidelity(scene(1e-4), SUMMARY)
     assert (c.fidelity, c.level) == ("navier-stokes", 1) and "no rung meets" in c.reason

@@ -137,6 +137,38 @@ def test_each_level_is_judged_against_a_reference_without_it(study):
     assert s["asymptotic"] and s["error"] == pytest.approx(0.01, rel=1e-6)
 
 
+def test_navier_stokes_levels_are_judged_against_the_reference_times_the_other_level_inertia_ratio(study):
+    """Navier-Stokes at levels 0 and 1 on the Stokes meshes, with inertia ratios 0.90 and 0.92:
+    each level's reference is the Stokes reference without it times the ratio of the other
+    level, so its error is its own discretisation error plus the ratio's change between levels.
+    A failed point (NaN) makes the rung's summary error infinite, not small."""
+    ratio = {0: 0.90, 1: 0.92}
+    with h5py.File(study, "a") as f:
+        for lv, r in ratio.items():
+            q = r * q_at(lv)
+            if lv == 1:
+                q[-1] = np.nan
+            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    rows, _ = analyse(study)
+    for lv, other in ((0, 1), (1, 0)):
+        r = next(r for r in rows if r.rung == f"navier-stokes_L{lv}" and r.dp == DP[0])
+        expected = (q_at(lv)[0] * ratio[lv]) / (Q_INF * ratio[other]) - 1
+        assert r.error_Q == pytest.approx(abs(expected), rel=1e-8)
+        assert r.reference.endswith(f"x NS/Stokes L{other}") and f"L{lv}," not in r.reference
+    s = summary(rows)["rectangular"]
+    assert math.isinf(s["navier-stokes_L1"]["error"])
+    assert math.isinf(s["navier-stokes_L0"]["error"])  # its reference at the last pressure is NaN too
+    lub = next(r for r in rows if r.rung == "lubrication_L0" and r.dp == DP[0])
+    assert lub.reference == "stokes L0,L1,L2,L3"  # the other rungs are unchanged
+
+
+def test_a_single_navier_stokes_level_has_no_reference(study):
+    with h5py.File(study, "a") as f:
+        write_run(f, "runs/s/k/navier-stokes_L0", "navier-stokes", 0, 0.9 * q_at(0), DP, h=H[0])
+    rows, _ = analyse(study)
+    assert not [r for r in rows if r.fidelity == "navier-stokes"]
+
+
 def test_an_oscillating_ladder_says_so_and_is_not_extrapolated(tmp_path):
     path = tmp_path / "o.h5"
     create_store(path)

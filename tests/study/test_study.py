@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import run_study_serial_and_mpi
 
+from fsi_knot.core.errors import InputError
 from fsi_knot.results.reader import run_status
 from fsi_knot.results.schema import POINT_NAMES as POINT_FIELDS
 from fsi_knot.study.runner import run_study
@@ -59,6 +60,20 @@ def test_study_validation_and_grid(tmp_path):
     paths = {r.path for r in s.runs}
     assert "runs/paper_conforming__membrane.E=600000/k12/lubrication_L0" in paths
     assert {r.scene.device.membrane.E for r in s.runs} == {6e5, 1.2e6}
+
+
+def test_max_level_limits_a_fidelity_to_its_lower_levels(tmp_path):
+    p = study_file(tmp_path, fidelities='["lubrication", "stokes"]')
+    p.write_text(p.read_text().replace("levels = [0]", "levels = [0, 1, 2]\nmax_level = {stokes = 1}"))
+    paths = {r.path for r in load_study(p).runs}
+    assert len(paths) == 2 * (3 + 2)
+    assert "runs/paper_rectangular/k12/stokes_L1" in paths and "runs/paper_rectangular/k12/lubrication_L2" in paths
+    assert not any(x.endswith("stokes_L2") for x in paths)
+    for bad, message in (("{stokes = 9}", "study.max_level.stokes = 9"), ("{reduced = 1}", "not one of")):
+        p.write_text(p.read_text().replace("max_level = {stokes = 1}", f"max_level = {bad}"))
+        with pytest.raises(InputError, match=message):
+            load_study(p)
+        p.write_text(p.read_text().replace(f"max_level = {bad}", "max_level = {stokes = 1}"))
 
 
 @pytest.mark.parametrize(
