@@ -126,6 +126,19 @@ def _grid_label(key: str, value) -> str:
     return f"{key}={v:.6g}" if isinstance(v, float) else f"{key}={v}"
 
 
+def _fidelity_table(st: dict, key: str, what: str, fids: list, meta: dict) -> dict:
+    """The optional ``[study] key`` table fidelity -> ``what``: each key one of the study's
+    fidelities, each value within ``meta`` (the field metadata of `check_value`)."""
+    table = st.get(key, {})
+    if not isinstance(table, dict):
+        raise InputError(f"study.{key} = {table!r}: must be a table fidelity -> {what}")
+    for f, n in table.items():
+        if f not in fids:
+            raise InputError(f"study.{key}: {f!r} is not one of the study's fidelities ({', '.join(fids)})")
+        check_value(f"study.{key}.{f}", n, meta)
+    return table
+
+
 def load_study(path: str | Path) -> Study:
     """Read and fully validate a study: every run's scene is built now, before any work."""
     p = Path(path)
@@ -164,20 +177,8 @@ def load_study(path: str | Path) -> Study:
         if not isinstance(knots, list) or not knots or not all(isinstance(k, str) for k in knots):
             raise InputError(f'study.knots = {knots!r}: must be a non-empty list of knots such as "[1342]"')
         knots = [str(Knot.parse(k)) for k in knots]
-    max_units = st.get("max_units", {})
-    if not isinstance(max_units, dict):
-        raise InputError(f"study.max_units = {max_units!r}: must be a table fidelity -> number of units")
-    for f, n in max_units.items():
-        if f not in fids:
-            raise InputError(f"study.max_units: {f!r} is not one of the study's fidelities ({', '.join(fids)})")
-        check_value(f"study.max_units.{f}", n, {"integer": True, "ge": 1, "le": 8})
-    max_level = st.get("max_level", {})
-    if not isinstance(max_level, dict):
-        raise InputError(f"study.max_level = {max_level!r}: must be a table fidelity -> mesh level")
-    for f, n in max_level.items():
-        if f not in fids:
-            raise InputError(f"study.max_level: {f!r} is not one of the study's fidelities ({', '.join(fids)})")
-        check_value(f"study.max_level.{f}", n, LEVEL_META)
+    max_units = _fidelity_table(st, "max_units", "number of units", fids, {"integer": True, "ge": 1, "le": 8})
+    max_level = _fidelity_table(st, "max_level", "mesh level", fids, LEVEL_META)
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
         raise InputError("[grid] must be a table of dotted keys -> lists")
