@@ -557,6 +557,39 @@ class ChannelNavierStokes:
             self._accept(dp)
         return self._flow(dp, 1, 0, r, t0)
 
+    def stability(self, dp: float, iterations: int = 40) -> tuple[float, float]:
+        """Where the steady branch ends: ``(S, mu)`` at the current (converged) state for the
+        pressure drop ``dp`` (Pa), the state left as it is.
+
+        ``S = dQ/dΔp`` (m^3/(s Pa)) along the branch: the tangent ``J dw/dΔp = -dF/dΔp`` (as in
+        `stage_step`); it diverges, and changes sign, at a fold (a largest Δp of the branch).
+        ``mu``: inverse-iteration estimate of the smallest modulus of an eigenvalue of the
+        Jacobian J (of the restricted problem of a developed inlet; the units of the assembled
+        residual per unit of w), the geometric mean of the growth of ``J^-1`` over the last half
+        of ``iterations`` normalised steps (also right for a complex pair). It tends to 0 at a
+        fold and at a symmetry-breaking bifurcation alike; compare it along a branch, not
+        across meshes.
+        """
+        dp = float(dp)
+        state, last = self.state(), self._last
+        _, S = self.stage_step(dp)  # factors J at the state (the step it takes is undone below)
+        self._staged = None
+        nt = self._newton
+        x, y = nt.b.duplicate(), nt.b.duplicate()
+        x.array[:] = np.random.default_rng(1 + self.comm.rank).standard_normal(x.array.size)
+        logs = []
+        for _ in range(int(iterations)):
+            x.scale(1.0 / x.norm())
+            nt.resolve(x, y)
+            logs.append(math.log(y.norm()))
+            x, y = y, x
+        x.destroy()
+        y.destroy()
+        mu = math.exp(-float(np.mean(logs[len(logs) // 2 :])))
+        self.restore(state)
+        self._last = last
+        return float(S), mu
+
     @property
     def staged_residual(self) -> float:
         """``|F|/|F(0)|`` of the state a staged step starts from, at its drop (nan: none staged)."""

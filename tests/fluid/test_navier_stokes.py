@@ -343,6 +343,43 @@ def test_staged_step_is_the_newton_step_at_the_drop_the_network_picks(asymmetric
         ns.destroy()
 
 
+def test_stability_gives_the_tangent_of_the_branch(asymmetric):
+    """`stability` at a converged state at Re ~ 60: ``S`` equals the central difference of two
+    converged solves ``(Q(Δp + h) - Q(Δp - h)) / 2h`` (the tangent of a nonlinear branch, not the
+    secant ``Q/Δp``), and the state is unchanged."""
+    ns = channel(asymmetric, inlet="do-nothing", rtol=1e-13)
+    dp = 60.0 / ns.stokes(1.0).Q_out
+    f = ns.solve(dp)
+    assert f.converged
+    before = ns.w.x.array.copy()
+    S, mu = ns.stability(dp, iterations=200)
+    assert np.array_equal(ns.w.x.array, before) and ns.residual(dp) <= 1e-13
+    h = 1e-3 * dp
+    q = [ns.solve(dp + s * h).Q_out for s in (1, -1)]
+    fd = (q[0] - q[1]) / (2 * h)
+    assert S == pytest.approx(fd, rel=1e-5)
+    assert abs(S / (f.Q_out / dp) - 1) > 1e-2  # the tangent differs from the secant here
+    ns.destroy()
+
+
+@pytest.mark.skipif(COMM.size > 1, reason="a dense eigenvalue check of the whole Jacobian")
+def test_stability_mu_is_the_smallest_eigenvalue_of_the_jacobian():
+    """On a coarse asymmetric constriction (about 500 dofs) at Re ~ 20: ``mu`` of `stability` equals
+    the smallest |eigenvalue| of the assembled Jacobian (dense; do-nothing ports, so no
+    constrained mode) to 1e-6."""
+    with gb.session():
+        ns = channel(gb.constricted_channel(fall=0.3, size=0.4), inlet="do-nothing", rtol=1e-13)
+    dp = 20.0 / ns.stokes(1.0).Q_out
+    assert ns.solve(dp).converged
+    _, mu = ns.stability(dp, iterations=200)
+    A = ns._newton.A  # J at the state: assembled by `stability` (no constrained mode alters it)
+    n = A.getSize()[0]
+    lam = np.sort(np.abs(np.linalg.eigvals(A.getValues(range(n), range(n)))))
+    assert lam[0] < 0.5 * lam[1]  # an isolated smallest eigenvalue: inverse iteration converges
+    assert mu == pytest.approx(lam[0], rel=1e-6)
+    ns.destroy()
+
+
 # ---- Re -> 0 ----------------------------------------------------------------------------------
 def inertial_correction(tm, inlet="developed"):
     """(Re, Q_NS/Q_S - 1, reciprocal-theorem prediction -W_S/(Δp Q_S)) for Re = Q/nu in [0.03, 0.3]."""
