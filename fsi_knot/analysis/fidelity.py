@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -157,7 +158,10 @@ def with_inertia(scene: Scene, cands: list[dict]) -> list[dict]:
     number of the rigid flow, an upper bound) added to their error, and a ``navier-stokes`` rung
     at each Stokes level: the measured one where the trade-off data have it (its error against
     the Navier-Stokes reference, its time), else that Stokes level's discretisation error and
-    `NS_TIME_FACTOR` its time."""
+    `NS_TIME_FACTOR` its time. When a measured Navier-Stokes level failed (an infinite error: a
+    point of the trade-off ladder whose steady solution was not found), no other level is
+    estimated: the failure is the steady branch's, not the mesh's, so a finer level would not be
+    expected to converge either (docs/models.md, "Navier–Stokes")."""
     from .validity import inertia_effect, inertia_shapes, reduced_reynolds
 
     sweep = scene.pressure.dp
@@ -165,12 +169,13 @@ def with_inertia(scene: Scene, cands: list[dict]) -> list[dict]:
     re = reduced_reynolds(scene, rigid_flow_estimate(scene, dp)) if dp > 0 else 0.0
     e_inertia = inertia_effect(re, inertia_shapes(scene))
     measured = {c["level"]: c for c in cands if c["fidelity"] == "navier-stokes"}
+    failed = any(not math.isfinite(c["error"]) for c in measured.values())
     out = [{**c, "inertia": 0.0, "measured": True} for c in measured.values()]
     for c in cands:
         if c["fidelity"] == "navier-stokes":
             continue
         out.append({**c, "error": float(c["error"] + e_inertia), "inertia": float(e_inertia)})
-        if c["fidelity"] == "stokes" and c["level"] not in measured:
+        if c["fidelity"] == "stokes" and c["level"] not in measured and not failed:
             out.append({**c, "fidelity": "navier-stokes", "time": float(c["time"] * NS_TIME_FACTOR), "inertia": 0.0})
     return out
 

@@ -27,12 +27,12 @@ INERTIA_LAW = {"conforming": (6.92e-6, 2.53), "rectangular": (5.58e-4, 2.53)}
 #: What finite strain changes in Q, measured: |Q_neo-Hookean / Q_FvK - 1| = c s^p with s the FvK
 #: point's largest membrane slope |grad zeta|; (c, p) per section shape of the lower channel.
 #: Least squares (log-log) over `make membrane-law` (the paper's [12], FvK vs neo-Hookean, Stokes
-#: and lubrication L0, 4-40 kPa) with 1e-4 < |difference| < 0.2: conforming 12 points (slopes
-#: 0.32-0.80, rms 11 % in the log), rectangular 12 points (slopes 0.32-0.78, rms 23 %; the
-#: membrane on the floor from 12 kPa, those points converged in Q). The slope check of the FvK
-#: law fires where this passes numerics.Q_tol (2 %: slope 0.56 conforming, 0.87 rectangular,
-#: beyond the paper's 0-40 kPa sweep there); docs/models.md, "Validity".
-FINITE_STRAIN_LAW = {"conforming": (0.706, 6.12), "rectangular": (0.0283, 2.55)}
+#: and lubrication L0, 4-40 kPa) with 1e-4 < |difference| < 0.2 (`scripts/membrane_law_fit.py`):
+#: conforming 16 points (slopes 0.32-0.80, rms 11 % in the log), rectangular 20 points (slopes
+#: 0.32-0.80, rms 46 %: on the floor, from 12 kPa, Stokes sees up to 3x the lubrication effect;
+#: those points converged in Q). The slope check of the FvK law fires where this passes
+#: numerics.Q_tol (2 %: slope 0.56 conforming, 0.71 rectangular); docs/models.md, "Validity".
+FINITE_STRAIN_LAW = {"conforming": (0.706, 6.12), "rectangular": (0.0609, 3.27)}
 #: What compliant PDMS walls change in Q, measured: |Q_compliant / Q_rigid - 1| = c x^p with the
 #: wall number x = |dp| w / (E h0) of a channel (E the slab's modulus); (c, p) per section shape.
 #: Least squares (log-log) over `make walls` (the paper's [12], rigid vs compliant straight

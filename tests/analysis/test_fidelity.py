@@ -1,5 +1,7 @@
 """Automatic fidelity choice and model-validity warnings (choices and messages, never timings)."""
 
+import math
+
 import pytest
 from conftest import paper_scene
 
@@ -78,6 +80,22 @@ def test_measured_navier_stokes_rungs_replace_the_estimated_ones():
     assert by[("navier-stokes", 0)]["measured"] and "measured" not in by[("navier-stokes", 1)]
     assert len([x for x in c.candidates if x["fidelity"] == "navier-stokes"]) == 2
     assert (c.fidelity, c.level) == ("navier-stokes", 1) and by[("navier-stokes", 1)]["error"] == 0.003
+
+
+def test_a_failed_navier_stokes_level_stops_the_estimates_of_the_others():
+    """The conforming ladder at 40 kPa: both measured Navier-Stokes levels failed (infinite error).
+    No finer level is estimated from Stokes (the steady branch ended, not the mesh), so no rung
+    meets 2 % and the most accurate one is taken, with a warning in the reason."""
+    data = {
+        "conforming": {
+            **SUMMARY["conforming"],
+            "navier-stokes_L0": {"error": math.inf, "time": 185.0},
+        }
+    }
+    c = choose_fidelity(scene(0.02, dp_max=40e3), data)
+    ns = [x for x in c.candidates if x["fidelity"] == "navier-stokes"]
+    assert len(ns) == 1 and ns[0]["measured"] and ns[0]["level"] == 0
+    assert c.fidelity != "navier-stokes" and "no rung meets" in c.reason
 
 
 def test_unreachable_tolerance_takes_the_most_accurate_and_says_so():
