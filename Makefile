@@ -137,6 +137,7 @@ inertia: setup
 	$(MPIRUN) $(FSI) study studies/inertia.toml -o $(RESULTS)/inertia.h5 $(STUDY_FLAGS)
 	$(PY) scripts/inertia.py $(RESULTS)/inertia.h5 --plot $(RESULTS)/inertia.png
 	$(PY) scripts/ns_flow_figure.py -o $(RESULTS)/inertia_flow.png
+	$(PY) scripts/ns_flow_figure.py --shape rectangular --dp 4,8,14,20,25,30,40 -o $(RESULTS)/inertia_flow_rect40.png
 
 inertia-l1: setup
 	@mkdir -p $(RESULTS)
