@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from fsi_knot.analysis.validity import FIT_WINDOW, fit_effect_law
 from fsi_knot.cli.common import table
 from fsi_knot.core.units import convert
 from fsi_knot.results.reader import check_integrity, open_results, read_curve, run_paths
@@ -66,12 +67,12 @@ for (scene, level), d in sorted(points.items()):
     print(f"{scene} level {level}: Navier-Stokes against Stokes")
     print(table(["dp [kPa]", "Q Stokes [ml/min]", "Q Navier-Stokes [ml/min]", "NS/Stokes - 1", "window Re'"], rows))
     print("difference passes 1 % at " + ("no pressure" if math.isnan(first) else f"{first / 1e3:g} kPa"))
-    fit = [(c[6], abs(c[5])) for c in curves if c[0] == scene and c[1] == level and 1e-4 < abs(c[5]) < 0.2]
-    if len(fit) >= 2:
-        p, lnc = np.polyfit(np.log([x for x, _ in fit]), np.log([y for _, y in fit]), 1)
+    mine = [c for c in curves if c[0] == scene and c[1] == level]
+    c_fit, p, n_fit, _ = fit_effect_law([c[6] for c in mine], [c[5] for c in mine])
+    if n_fit >= 2:
         print(
-            f"law |NS/Stokes - 1| = {math.exp(lnc):.3g} Re'^{p:.3g} (least squares in log-log over the {len(fit)} "
-            "converged points with 1e-4 < |difference| < 0.2)"
+            f"law |NS/Stokes - 1| = {c_fit:.3g} Re'^{p:.3g} (least squares in log-log over the {n_fit} "
+            f"converged points with {FIT_WINDOW[0]:g} < |difference| < {FIT_WINDOW[1]:g})"
         )
     print()
 

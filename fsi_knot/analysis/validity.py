@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..core.scene import Scene
 from ..results.schema import VALIDITY_FLAGS
 
@@ -67,6 +69,26 @@ class Validity:
     @property
     def inside(self) -> bool:
         return not self.flags
+
+
+#: the window of measured effects a law is fitted over: above solver noise, below saturation
+FIT_WINDOW = (1e-4, 0.2)
+
+
+def fit_effect_law(x, effect, window=FIT_WINDOW) -> tuple[float, float, int, float]:
+    """``|effect| = c x^p`` by least squares in log-log over the points with ``window[0] <
+    |effect| < window[1]`` (non-finite ones dropped): how `INERTIA_LAW`, `FINITE_STRAIN_LAW` and
+    `WALLS_LAW` are fitted from measured differences. Returns ``(c, p, points used, rms of the
+    log residual)``; NaNs with fewer than two points."""
+    x, d = np.abs(np.asarray(x, dtype=float)), np.abs(np.asarray(effect, dtype=float))
+    keep = np.isfinite(x) & np.isfinite(d) & (x > 0) & (d > window[0]) & (d < window[1])
+    n = int(keep.sum())
+    if n < 2:
+        return math.nan, math.nan, n, math.nan
+    lx, ld = np.log(x[keep]), np.log(d[keep])
+    p, lnc = np.polyfit(lx, ld, 1)
+    rms = float(np.sqrt(np.mean((ld - (lnc + p * lx)) ** 2)))
+    return float(math.exp(lnc)), float(p), n, rms
 
 
 def reduced_reynolds(scene: Scene, Q: float) -> float:

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 from conftest import paper_scene
 
@@ -96,6 +97,19 @@ def test_a_failed_navier_stokes_level_stops_the_estimates_of_the_others():
     ns = [x for x in c.candidates if x["fidelity"] == "navier-stokes"]
     assert len(ns) == 1 and ns[0]["measured"] and ns[0]["level"] == 0
     assert c.fidelity != "navier-stokes" and "no rung meets" in c.reason
+
+
+def test_effect_law_fit_recovers_a_power_law_inside_its_window_only():
+    """`fit_effect_law`: a law 0.03 x^2.5 sampled inside the window is recovered exactly, whatever
+    the points outside the window (a saturated 0.5, solver noise 1e-6, a failed NaN) or their
+    sign; with fewer than two points inside, no law."""
+    from fsi_knot.analysis.validity import fit_effect_law
+
+    x = np.geomspace(0.5, 2.0, 6)  # 0.0053 ... 0.17: inside the window
+    d = -0.03 * x**2.5  # a reduction: the sign does not matter
+    c, p, n, rms = fit_effect_law(np.r_[x, 4.0, 0.1, 1.0], np.r_[d, 0.5, 1e-6, np.nan])
+    assert (c, p, n) == (pytest.approx(0.03, rel=1e-12), pytest.approx(2.5, rel=1e-12), 6) and rms < 1e-12
+    assert all(math.isnan(v) for v in fit_effect_law([1.0, 2.0], [0.01, 0.5])[:2])
 
 
 def test_unreachable_tolerance_takes_the_most_accurate_and_says_so():
