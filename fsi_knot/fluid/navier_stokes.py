@@ -571,7 +571,7 @@ class ChannelNavierStokes:
         across meshes.
         """
         dp = float(dp)
-        state, last = self.state(), self._last
+        state = self.state()
         _, S = self.stage_step(dp)  # factors J at the state (the step it takes is undone below)
         self._staged = None
         nt = self._newton
@@ -587,7 +587,6 @@ class ChannelNavierStokes:
         y.destroy()
         mu = math.exp(-float(np.mean(logs[len(logs) // 2 :])))
         self.restore(state)
-        self._last = last
         return float(S), mu
 
     @property
