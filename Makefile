@@ -25,7 +25,7 @@ DEV_PKGS := ruff==0.8.4 pytest-xdist==3.6.1
 # the fast suite runs on both cores
 TEST_WORKERS ?= 2
 
-.PHONY: setup lint format test test-slow test-all study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick inertia inertia-l1 membrane-law walls knots experiments extremes soft-membrane \
+.PHONY: setup lint format test test-slow test-all study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick inertia inertia-l1 ns-level2 membrane-law walls knots experiments extremes soft-membrane \
         bench clean help $(addprefix study-,$(STUDY_FILES))
 
 help:
@@ -40,6 +40,7 @@ help:
 	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
+	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 9.8 GB, ~1.5 h) -> results/ns_level2.h5"
 	@echo "make membrane-law   FvK vs neo-Hookean membrane, lubrication/Stokes L0, both scenes -> results/membrane_law.h5"
 	@echo "make walls          rigid vs compliant PDMS walls, lubrication/Stokes L0, both scenes -> results/walls.h5"
 	@echo "make knots          all 13 Table 1 knots: lubrication L0 direct, Stokes L0 direct (N <= 2), junction-law"
@@ -144,6 +145,12 @@ inertia-l1: setup
 	$(MPIRUN) $(FSI) study studies/inertia_l1.toml -o $(RESULTS)/inertia_l1.h5 $(STUDY_FLAGS)
 	@# the level-1 Stokes and Navier-Stokes runs at 2, 10, 40 kPa of the trade-off ladder, when it exists
 	$(PY) scripts/inertia.py $(RESULTS)/inertia_l1.h5 $(wildcard $(RESULTS)/tradeoff_quick.h5) --plot $(RESULTS)/inertia_l1.png
+
+ns-level2: setup
+	@mkdir -p $(RESULTS)
+	@# one process: each holds up to 9.8 GB at level 2
+	$(FSI) study studies/ns_level2.toml -o $(RESULTS)/ns_level2.h5 $(STUDY_FLAGS)
+	$(PY) scripts/inertia.py $(RESULTS)/ns_level2.h5 $(wildcard $(RESULTS)/tradeoff_quick.h5) $(wildcard $(RESULTS)/inertia_l1.h5) --plot $(RESULTS)/ns_level2.png
 
 walls: setup
 	@mkdir -p $(RESULTS)

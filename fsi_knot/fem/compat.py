@@ -508,6 +508,13 @@ class NewtonSystem:
         out.axpy(-da, d2)
         out.axpy(da, z)
 
+    def release(self) -> None:
+        """Free the numeric factorisation (and the symbolic one) until the next `step`, which then
+        factorises from scratch: one channel's factors in memory at a time, where a junction's two
+        would not fit. `resolve` needs the factors of the last `step`: call it before this."""
+        self.ksp.reset()
+        self.ksp.setOperators(self.A)
+
     def _solve(self, rhs, out) -> None:
         self.ksp.solve(rhs, out)
         self.factorizations += 1

@@ -62,8 +62,15 @@ every odd power of ``Δp`` in ``Q_NS/Q_S - 1`` vanishes (the correction is ``c_2
 
 **Newton.** `solve` runs Newton's method on the exact Jacobian (UFL derivative) with MUMPS LU,
 whose symbolic factorisation is kept (the pattern never changes; each iteration costs one
-assembly and one numeric factorisation). The Jacobian at ``u = 0`` is the Stokes operator and
-the residual there is the port load, so a Newton step from the zero state IS the Stokes solve at
+assembly and one numeric factorisation). Above `stokes.DIRECT_LIMIT` dofs (level 2) the factors
+are freed after every step (`NSOptions.release`): a junction's two channels then never hold
+factors at the same time (one process peaks at 9.8 GB on the rectangular junction at level 2,
+340k dofs per channel), at the price of a symbolic factorisation per step. An iterative solver
+is no substitute yet: convection dominates at the cell level, and the velocity block of the
+Jacobian defeats BoomerAMG from a 250 Pa channel drop and ILU(0) from 1 kPa, where its diagonal
+has negative entries (bench/ns_velocity_block.py; the Stokes velocity block: 6 and 19
+iterations). The Jacobian at ``u = 0`` is the Stokes operator and the residual there is the
+port load, so a Newton step from the zero state IS the Stokes solve at
 the same ``Δp`` (``Δp`` times the unit Stokes flow): the "Stokes start" costs one iteration. The
 default start is the current state of this channel (its last solve or Newton steps, on whatever
 geometry it was computed) scaled by ``Δp / Δp_state`` (a warm start, exact for Stokes), else the
@@ -113,6 +120,7 @@ from ..fem.compat import (
     ufl,
 )
 from . import forms
+from .stokes import DIRECT_LIMIT
 
 log = logging.getLogger(__name__)
 INLETS = ("developed", "do-nothing")
@@ -130,6 +138,10 @@ class NSOptions:
     inlet: str = "developed"  # "developed" (inflow profile = Stokes port profile x a free amplitude) or "do-nothing"
     backflow: float = 0.0  # directional backflow stabilisation on the downstream port (0 off, 1 full)
     skew: bool = False  # Temam's skew-symmetric convective form instead of (∇u u)·v
+    # free the LU factors after every Newton step (and factorise from scratch at the next): None
+    # (auto) above stokes.DIRECT_LIMIT dofs, where a junction's two channels' factors do not both
+    # fit in memory (level 2)
+    release: bool | None = None
 
     def __post_init__(self):
         if self.inlet not in INLETS:
@@ -221,6 +233,7 @@ class ChannelNavierStokes:
             skew=self.opt.skew,
         )
         self._newton = NewtonSystem(F, self.w, self.bcs, prefix="ns_")
+        self._release = self.opt.release if self.opt.release is not None else self.num_dofs > DIRECT_LIMIT
         u, _ = ufl.split(self.w)
         compile_ = dolfinx.fem.form
         self._scalars = {
@@ -267,6 +280,7 @@ class ChannelNavierStokes:
         self.w.x.array[:] = 0.0
         self._residual(1.0)
         self._newton.step()  # = the unit Stokes solve
+        self._done_with_factors()
         for sign, facets in ((1, inlet_facets), (-1, outlet_facets)):
             dofs = np.concatenate(
                 [
@@ -285,6 +299,11 @@ class ChannelNavierStokes:
             self._newton.set_mode(*self.port_profiles[side])
             self._newton.project()
             self._upstream = side
+
+    def _done_with_factors(self) -> None:
+        """`NSOptions.release`: free the LU factors once the solves with them are done."""
+        if self._release:
+            self._newton.release()
 
     @property
     def n_factorizations(self) -> int:
@@ -372,6 +391,7 @@ class ChannelNavierStokes:
         while its < max_it and r > self.opt.rtol:
             r_prev = r
             self._newton.step()
+            self._done_with_factors()
             its += 1
             r = self._residual(dp)
             # backtracking: halve a step that did not reduce |F| (w -= dw was taken; add back halves)
@@ -479,6 +499,7 @@ class ChannelNavierStokes:
         self.w.x.array[:] = 0.0
         self._residual(float(dp))
         self._newton.step()
+        self._done_with_factors()
         self._dp = float(dp)
         return self._flow(float(dp), 1, 0, self._residual(float(dp)), t0)
 
@@ -529,6 +550,7 @@ class ChannelNavierStokes:
         d.scale(math.copysign(1.0 / h, dp0))  # dF/dΔp
         nt.step()
         nt.resolve(d, sv)
+        self._done_with_factors()
         with q.localForm() as loc:
             loc.set(0.0)
         dolfinx.fem.petsc.assemble_vector(q, self._q_form)
@@ -572,7 +594,9 @@ class ChannelNavierStokes:
         """
         dp = float(dp)
         state = self.state()
+        release, self._release = self._release, False  # the iteration below needs the factors
         _, S = self.stage_step(dp)  # factors J at the state (the step it takes is undone below)
+        self._release = release
         self._staged = None
         nt = self._newton
         x, y = nt.b.duplicate(), nt.b.duplicate()
@@ -585,6 +609,7 @@ class ChannelNavierStokes:
             x, y = y, x
         x.destroy()
         y.destroy()
+        self._done_with_factors()
         mu = math.exp(-float(np.mean(logs[len(logs) // 2 :])))
         self.restore(state)
         return float(S), mu

@@ -380,6 +380,28 @@ def test_stability_mu_is_the_smallest_eigenvalue_of_the_jacobian():
     ns.destroy()
 
 
+def test_released_factors_give_the_same_newton_iterations(asymmetric):
+    """`NSOptions.release` (level 2: one channel's LU factors in memory at a time) frees the
+    factors after every Newton step and factorises from scratch at the next: the same solves,
+    so the same continuation, Newton iterations, staged step and stability estimate as with the
+    factors kept (to round-off), and one factorisation per step either way."""
+    kept, freed = channel(asymmetric, release=False), channel(asymmetric, release=True)
+    assert not kept._release and freed._release
+    dp = 300.0 / [ns.stokes(1.0) for ns in (kept, freed)][1].Q_out  # Re ~ 300: continuation steps
+    out = [ns.solve(dp, u0="stokes") for ns in (kept, freed)]
+    assert out[0].converged and out[0].newton_iterations > 3
+    assert out[1].newton_iterations == out[0].newton_iterations
+    assert out[1].continuation_steps == out[0].continuation_steps
+    assert out[1].Q_out == pytest.approx(out[0].Q_out, rel=1e-12)
+    assert freed.n_factorizations == kept.n_factorizations
+    staged = [ns.stage_step(1.1 * dp) for ns in (kept, freed)]
+    assert staged[1] == pytest.approx(staged[0], rel=1e-10)
+    stab = [ns.stability(dp, iterations=20) for ns in (kept, freed)]
+    assert stab[1] == pytest.approx(stab[0], rel=1e-8)
+    for ns in (kept, freed):
+        ns.destroy()
+
+
 # ---- Re -> 0 ----------------------------------------------------------------------------------
 def inertial_correction(tm, inlet="developed"):
     """(Re, Q_NS/Q_S - 1, reciprocal-theorem prediction -W_S/(Δp Q_S)) for Re = Q/nu in [0.03, 0.3]."""
