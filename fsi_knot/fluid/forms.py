@@ -117,6 +117,14 @@ def navier_stokes_residual(
     return F
 
 
+def pseudo_time_term(u, u_prev, v, density, inv_tau):
+    """``∫ rho (u - u_prev)·v / tau dx``: the implicit-Euler inertia of a pseudo-time step of length
+    ``tau`` (``inv_tau = 1/tau``, 1/s; a Constant, 0 for the steady problem) from ``u_prev``.
+    Added to `navier_stokes_residual` it makes a Newton step a pseudo-transient continuation step;
+    at ``u = u_prev`` it vanishes, so the residual there is the steady one."""
+    return inv_tau * density * ufl.inner(u - u_prev, v) * ufl.dx
+
+
 def convective_work(u, density):
     """``∫ rho (∇u u)·u dx`` (W): what the convective term of `navier_stokes_residual` takes out
     of the port power in the discrete energy identity."""

@@ -79,7 +79,12 @@ times). Converged when ``|F(w)| <= rtol |F(0)|``: the l2 norm of the residual ve
 restricted problem for a developed inlet) relative to that of the port load of ``Δp``, ``F(0)``
 without the inlet constraint (the ``residual`` of every result is this ratio). Where Newton
 fails (diverges or ``max_it``) the step from the last converged ``Δp`` is halved, at most
-``max_halvings`` times, and doubled again after a success (continuation).
+``max_halvings`` times, and doubled again after a success (continuation). When that gives up,
+`NSOptions.ptc_steps` > 0 tries pseudo-transient continuation (Kelley & Keyes 1998) at the
+target from the last converged state: implicit-Euler steps ``rho (u - u_prev)/tau`` of growing
+``tau`` (switched evolution relaxation), one Newton iteration each. What it returns is judged by
+the steady residual alone, so a converged result is a steady solution; which one (of several,
+past a bifurcation) is that of the pseudo-time path, and its stability is not tested.
 `newton_step` takes ``k`` iterations from the current state without continuation: what a
 partitioned coupled iteration needs ("Newton steps inside the coupling iteration").
 
@@ -142,6 +147,12 @@ class NSOptions:
     # (auto) above stokes.DIRECT_LIMIT dofs, where a junction's two channels' factors do not both
     # fit in memory (level 2)
     release: bool | None = None
+    # pseudo-transient continuation where the continuation in Δp fails (0: off): at most this
+    # many implicit-Euler pseudo-time steps at the target Δp from the last converged state, one
+    # Newton iteration each, the step growing as the steady residual falls (SER: tau = ptc_tau0
+    # |F_0| / |F|); it finds steady states that Newton's basin around the branch misses
+    ptc_steps: int = 0
+    ptc_tau0: float = 1e-4  # first pseudo-time step (s): a fraction of the window's convective time
 
     def __post_init__(self):
         if self.inlet not in INLETS:
@@ -222,9 +233,10 @@ class ChannelNavierStokes:
         )
         backflow = self._beta if self.opt.backflow else 0.0
         self.w = dolfinx.fem.Function(self.W)
+        test = ufl.TestFunction(self.W)
         F = forms.navier_stokes_residual(
             self.w,
-            ufl.TestFunction(self.W),
+            test,
             self.viscosity,
             self.density,
             ports,
@@ -232,6 +244,11 @@ class ChannelNavierStokes:
             backflow=backflow,
             skew=self.opt.skew,
         )
+        # pseudo-time inertia (`NSOptions.ptc_steps`): zero unless a pseudo-transient step is taken
+        self._inv_tau = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))
+        self._w_prev = dolfinx.fem.Function(self.W)
+        u_, v_ = ufl.split(self.w)[0], ufl.split(test)[0]
+        F += forms.pseudo_time_term(u_, ufl.split(self._w_prev)[0], v_, self.density, self._inv_tau)
         self._newton = NewtonSystem(F, self.w, self.bcs, prefix="ns_")
         self._release = self.opt.release if self.opt.release is not None else self.num_dofs > DIRECT_LIMIT
         u, _ = ufl.split(self.w)
@@ -407,6 +424,32 @@ class ChannelNavierStokes:
         log.debug("Newton at dp = %.6g Pa: %d iterations, residual %.3e -> %.3e", dp, its, r0, r)
         return r, its
 
+    def _pseudo_transient(self, dp: float) -> tuple[float, int]:
+        """Pseudo-transient continuation at ``dp`` from the current state (`NSOptions.ptc_steps`);
+        returns (steady relative residual, pseudo-time steps). Every step is one Newton iteration
+        on the implicit-Euler residual; at its start ``w = w_prev``, so the residual assembled
+        there is the steady one, which is what the convergence test and the step size use."""
+        tau0, r0, its, r = self.opt.ptc_tau0, None, 0, math.inf
+        try:
+            while True:
+                self._w_prev.x.array[:] = self.w.x.array
+                self._inv_tau.value = 0.0
+                r = self._residual(dp)
+                if r <= self.opt.rtol or not math.isfinite(r) or its >= self.opt.ptc_steps:
+                    break
+                r0 = r if r0 is None else r0
+                self._inv_tau.value = r / (tau0 * r0)  # SER: tau = tau0 |F_0| / |F|
+                self._newton.step()
+                self._done_with_factors()
+                its += 1
+        except RuntimeError as exc:  # a singular Jacobian (NewtonSystem's LU)
+            log.debug("pseudo-transient continuation at dp = %.6g Pa: %s", dp, exc)
+            r = math.inf
+        finally:
+            self._inv_tau.value = 0.0
+        log.debug("pseudo-transient continuation at dp = %.6g Pa: %d steps, residual %.3e", dp, its, r)
+        return r, its
+
     def _scalars_now(self) -> dict:
         red = lambda f: self.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM)
         return {k: red(f) for k, f in self._scalars.items()}
@@ -475,6 +518,14 @@ class ChannelNavierStokes:
                 step = min(2.0 * step, target - trial) if step > 0 else max(2.0 * step, target - trial)
             else:
                 halvings += 1
+                if halvings > self.opt.max_halvings and self.opt.ptc_steps > 0:
+                    self._load_state(base[0], base[1], base[0])
+                    r, its = self._pseudo_transient(target)
+                    its_total += its
+                    if r <= self.opt.rtol:
+                        self._accept(target)
+                        log.info("Navier-Stokes: dp = %g Pa reached by %d pseudo-time steps", dp, its)
+                        return self._flow(dp, its_total, steps + 1, r, t0)
                 if halvings > self.opt.max_halvings:
                     log.warning(
                         "Navier-Stokes: no convergence at dp = %g Pa (reached %g Pa, residual %.2e, %d dofs)",

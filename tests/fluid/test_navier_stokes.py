@@ -319,6 +319,28 @@ def test_newton_steps_warm_start_and_continuation(asymmetric):
         s.destroy()
 
 
+def test_pseudo_transient_continuation_reaches_the_steady_state_the_continuation_misses(asymmetric):
+    """Where continuation in Δp gives up (3 Newton iterations per step, 2 halvings, Re ~ 300 from
+    Stokes), `NSOptions.ptc_steps` marches in pseudo-time from the last converged state to the
+    steady solution at the target: the steady residual is below rtol with the pseudo-time term
+    switched off again, and Q is that of a converged continuation (the same branch, to 1e-8).
+    Without it the same solve fails."""
+    ref = channel(asymmetric, max_it=5)
+    dp = 300.0 / ref.stokes(1.0).Q_out
+    q_ref = ref.solve(dp, u0="stokes")
+    assert q_ref.converged
+    plain = channel(asymmetric, max_it=3, max_halvings=2)
+    assert not plain.solve(dp, u0="stokes").converged
+    ptc = channel(asymmetric, max_it=3, max_halvings=2, ptc_steps=300, ptc_tau0=1e-3)
+    f = ptc.solve(dp, u0="stokes")
+    assert f.converged and f.dp == dp
+    assert ptc._inv_tau.value == 0.0 and ptc.residual(dp) <= ptc.opt.rtol
+    assert f.Q_out == pytest.approx(q_ref.Q_out, rel=1e-8)
+    assert f.Q_in == pytest.approx(f.Q_out, rel=1e-10)
+    for s in (ref, plain, ptc):
+        s.destroy()
+
+
 def test_staged_step_is_the_newton_step_at_the_drop_the_network_picks(asymmetric):
     """`stage_step` at one drop and `commit_step` at another take exactly the Newton step at the
     second drop (the residual is affine in Δp), and the staged affine law gives its flux exactly:
