@@ -10,8 +10,14 @@ pressure drop; at every converged drop `ChannelNavierStokes.stability` gives the
 tends to 0 at a fold and at a bifurcation alike). Printed relative to their values at the first
 drop; a fold predicts ``S^-2`` linear in the drop, vanishing at the fold.
 
+With ``--ptc N`` a drop the continuation does not reach is tried again with up to N
+pseudo-transient steps (`NSOptions.ptc_steps`) from the last converged state, and the drops after
+it are continued from there (marked "ptc"): is there a steady state beyond the branch's end?
+(On the 25 kPa membrane: the branch ends at 6.656 kPa; 12 pseudo-time steps reach 7 kPa, and
+Newton goes on to 8 kPa in 7 iterations.)
+
 Usage: python scripts/ns_limit_point.py [--shape conforming] [--dp 25] [--side lower]
-           [--drops 1:12:0.5 (kPa)] [--json OUT.json] [--plot OUT.png]
+           [--drops 1:12:0.5 (kPa)] [--ptc 0] [--json OUT.json] [--plot OUT.png]
 Serial, level 0 (a few minutes).
 """
 
@@ -30,6 +36,7 @@ ap.add_argument("--shape", default="conforming")
 ap.add_argument("--dp", type=float, default=25.0, help="kPa: the coupled Stokes point whose membrane is the geometry")
 ap.add_argument("--side", default="lower", choices=("upper", "lower"))
 ap.add_argument("--drops", default="1:12:0.5", help="start:stop:step of the channel's drop, kPa")
+ap.add_argument("--ptc", type=int, default=0, help="pseudo-transient steps where the continuation stops")
 ap.add_argument("--json", default=None)
 ap.add_argument("--plot", default=None)
 a = ap.parse_args()
@@ -52,15 +59,23 @@ ns = junction("navier-stokes")
 ns.zeta.x.array[:] = zeta
 ns.fluid.set_deflection(ns.zeta)
 cs = ns.fluid.solvers[a.side]
+plain = dataclasses.replace(cs.opt, ptc_steps=0)  # the coupled fluid's default tries them
+cs.opt = plain
 lo, hi, step = (float(v) * 1e3 for v in a.drops.split(":"))
 rows, failed = [], None
 for d in np.arange(lo, hi + 0.5 * step, step):
     f = cs.solve(d)
+    ptc = False
+    if not f.converged and a.ptc and failed is None:
+        failed = {"target": d, "reached": f.dp}  # where the branch of the continuation ends
+        cs.opt = dataclasses.replace(plain, ptc_steps=a.ptc)
+        f = cs.solve(d)
+        cs.opt, ptc = plain, True
     if not f.converged:
-        failed = {"target": d, "reached": f.dp}
+        failed = failed or {"target": d, "reached": f.dp}
         break
     S, mu = cs.stability(d)
-    rows.append({"drop": d, "Q": f.Q_out, "S": S, "mu": mu, "newton": f.newton_iterations})
+    rows.append({"drop": d, "Q": f.Q_out, "S": S, "mu": mu, "newton": f.newton_iterations, "ptc": ptc})
     s0, m0 = rows[0]["S"], rows[0]["mu"]
     print(
         f"drop {d / 1e3:6.2f} kPa  Q {f.Q_out * 6e7:8.4f} ml/min  S/S0 {S / s0:8.4f}  "
@@ -71,12 +86,12 @@ if failed is not None and failed["reached"] > rows[-1]["drop"]:
     d = failed["reached"]  # the last converged drop of the failed continuation
     S, mu = cs.stability(d)
     f = cs.newton_step(d, 0)
-    rows.append({"drop": d, "Q": f.Q_out, "S": S, "mu": mu, "newton": 0})
+    rows.append({"drop": d, "Q": f.Q_out, "S": S, "mu": mu, "newton": 0, "ptc": False})
     print(f"last converged drop {d / 1e3:.4f} kPa: S/S0 {S / rows[0]['S']:.4f}  mu/mu0 {mu / rows[0]['mu']:.4f}")
 if failed:
     print(f"no convergence at {failed['target'] / 1e3:g} kPa (continuation reached {failed['reached'] / 1e3:.4f} kPa)")
 # a fold: S^-2 linear in the drop near it; where the line through the last three points vanishes
-tail = rows[-3:]
+tail = [t for t in rows if not t["ptc"]][-3:]  # the branch of the continuation
 fold = None
 if len(tail) == 3:
     x = np.array([t["drop"] for t in tail])
