@@ -207,9 +207,9 @@ class NavierStokesFluid(StokesFluid):
     # the backflow term on each channel's downstream port: from ~16 kPa on the conforming junction
     # the jet behind the window re-enters the meshed outlet, where the plain do-nothing port lets
     # kinetic energy in and the coupling stalls (docs/models.md, "Navier–Stokes")
-    # and pseudo-transient continuation where a channel's continuation in Δp gives up: from 25 kPa
-    # on the conforming junction the branch it follows ends (a bifurcation, not a fold), and
-    # pseudo-time steps find the steady state beyond it (docs/models.md, "Navier–Stokes")
+    # and pseudo-transient continuation where a channel's continuation in Δp gives up: on the
+    # membrane of the conforming 25 kPa point the lower channel's branch ends (a bifurcation, not
+    # a fold), and pseudo-time steps find a steady state beyond it (docs/models.md, "Navier–Stokes")
     ns_options = NSOptions(backflow=1.0, ptc_steps=100)
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
