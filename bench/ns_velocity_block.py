@@ -14,13 +14,12 @@ Usage: ``python ns_velocity_block.py [--shape rectangular] [--drops 250 1000] (P
 
 import argparse
 
-import numpy as np
 from common import report
 
 from fsi_knot.fem.compat import PETSc
 from fsi_knot.fem.mesh import load_junction
 from fsi_knot.fluid.navier_stokes import ChannelNavierStokes, NSOptions
-from fsi_knot.fluid.stokes import ITERATIVE_OPTIONS, ChannelStokes, StokesOptions, dof_components
+from fsi_knot.fluid.stokes import ITERATIVE_OPTIONS, ChannelStokes, StokesOptions
 from geometry.crossing import WINDOW, JunctionGeometry
 
 ap = argparse.ArgumentParser()
@@ -34,9 +33,7 @@ walls = [ch.wall, WINDOW]
 ns = ChannelNavierStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, walls, ETA, RHO, NSOptions(inlet="do-nothing"))
 st = ChannelStokes(ch.mesh, ch.facet_tags, ch.inlet, ch.outlet, walls, ETA, StokesOptions(solver="mumps"))
 st.solve()
-comp = dof_components(ns.W)
-off = ns.W.dofmap.index_map.local_range[0]
-iu = PETSc.IS().createGeneral(np.flatnonzero(comp >= 0).astype(np.int32) + off)
+iu = st.field_index_sets()[0][1]  # velocity rows; both channels number W alike on one mesh
 K_uu = st.K.createSubMatrix(iu, iu)
 AMG = {k[len("fieldsplit_u_") :]: v for k, v in ITERATIVE_OPTIONS.items() if k.startswith("fieldsplit_u_")}
 PCS = {"boomeramg": AMG, "ilu0": {"pc_type": "ilu"}}

@@ -13,8 +13,8 @@ drop; a fold predicts ``S^-2`` linear in the drop, vanishing at the fold.
 With ``--ptc N`` a drop the continuation does not reach is tried again with up to N
 pseudo-transient steps (`NSOptions.ptc_steps`) from the last converged state, and the drops after
 it are continued from there (marked "ptc"): is there a steady state beyond the branch's end?
-(On the 25 kPa membrane: the branch ends at 6.656 kPa; 12 pseudo-time steps reach 7 kPa, and
-Newton goes on to 8 kPa in 7 iterations.)
+(On the 25 kPa membrane, ``--drops 6:8:0.5 --ptc 100``: the branch ends at 6.656 kPa; 12
+pseudo-time steps reach 7 kPa, and Newton goes on to 7.5 and 8 kPa in 5 iterations each.)
 
 Usage: python scripts/ns_limit_point.py [--shape conforming] [--dp 25] [--side lower]
            [--drops 1:12:0.5 (kPa)] [--ptc 0] [--json OUT.json] [--plot OUT.png]
