@@ -86,7 +86,11 @@ target from the last converged state: implicit-Euler steps ``rho (u - u_prev)/ta
 the steady residual alone, so a converged result is a steady solution; which one (of several,
 past a bifurcation) is that of the pseudo-time path, and its stability is not tested.
 `newton_step` takes ``k`` iterations from the current state without continuation: what a
-partitioned coupled iteration needs ("Newton steps inside the coupling iteration").
+partitioned coupled iteration needs ("Newton steps inside the coupling iteration"). `march` is
+the physical transient at a fixed ``Δp`` (implicit Euler, every step solved by Newton; first
+order in the time step, tested on the start-up of plane Poiseuille flow): where it settles the
+steady state is stable, and it shows where the flow does not settle (a diagnostic on a fixed
+geometry, scripts/ns_transient.py; not a coupled transient).
 
 **Energy.** Testing the discrete equations with ``(v, q) = (u_h, -p_h)`` gives the DISCRETE
 identity (solver tolerance; the Laplacian dissipation ``∫ eta ∇u:∇u``, `forms.energy_form`, is the
@@ -189,6 +193,20 @@ class NSFlow:
     def power(self) -> float:
         """Power input by the ports, ``Σ p_port Q_into_port`` = ``Δp Q_in`` (W)."""
         return self.dp * self.Q_in
+
+
+@dataclass(frozen=True)
+class NSMarch:
+    """History of `ChannelNavierStokes.march` (SI), one entry per implicit-Euler time step."""
+
+    t: np.ndarray  # time at the end of each step (s)
+    Q_in: np.ndarray  # flux into the inlet (m^3/s)
+    Q_out: np.ndarray  # flux out of the outlet
+    residual: np.ndarray  # STEADY |F(w)|/|F(0)| of the state after each step
+    newton_iterations: np.ndarray  # Newton iterations of each step
+    steady: bool  # the last state's steady residual is <= rtol (it is a steady solution)
+    failed: bool  # a step's Newton iteration did not converge (the march stopped before it)
+    time: float  # wall time (s)
 
 
 class ChannelNavierStokes:
@@ -574,6 +592,65 @@ class ChannelNavierStokes:
         if r <= self.opt.rtol:
             self._accept(dp)
         return self._flow(dp, its, 0, r, t0)
+
+    def march(
+        self, dp: float, dt: float, steps: int, until: float | None = None, scale: bool = False, progress=None
+    ) -> NSMarch:
+        """The physical transient at the fixed pressure drop ``dp`` (Pa) from the current state:
+        ``steps`` implicit-Euler steps of length ``dt`` (s), ``rho (u - u_prev)/dt`` plus the steady
+        residual, each solved by Newton to ``rtol`` (first order in ``dt``; tests: start-up of
+        plane Poiseuille flow). Stops early when the steady residual falls to ``until`` (and
+        always when it falls to ``rtol``: a steady solution, which becomes the warm start of later
+        solves). Unlike `solve`'s pseudo-transient fallback (one Newton iteration per step of a
+        growing pseudo-time step) the path is the time evolution of the flow: a steady state it
+        settles on is stable at this Δp, one it does not settle on is not shown to exist.
+
+        Assumptions: the geometry and the port pressures are fixed in time (the straight
+        segments' inertia and the membrane's motion are not in it), and with a developed inlet
+        the inflow stays a multiple of the Stokes port profile (quasi-developed inflow). ``scale``:
+        first scale the state from its Δp to ``dp``. ``progress(k, flow_dict)``: called after
+        every step (e.g. a progress bar). A step whose Newton iteration fails ends the march with
+        the state of the step before it (``failed``)."""
+        t0 = time.perf_counter()
+        dp, dt = float(dp), float(dt)
+        if not dt > 0.0 or int(steps) < 1:
+            raise ValueError(f"march: dt = {dt:g} s must be > 0 and steps = {steps} >= 1")
+        if scale and self._dp != 0.0 and dp != self._dp:
+            self._load_state(self._dp, self.w.x.array.copy(), dp)
+        hist, failed, r_s = [], False, self._residual(dp)
+        try:
+            for k in range(int(steps)):
+                self._w_prev.x.array[:] = self.w.x.array
+                self._inv_tau.value = 1.0 / dt
+                r, its = self._newton_run(dp, self.opt.max_it)
+                self._inv_tau.value = 0.0
+                if not r <= self.opt.rtol:
+                    self.w.x.array[:] = self._w_prev.x.array
+                    failed = True
+                    log.warning("march at dp = %g Pa: Newton failed at step %d (residual %.2e)", dp, k + 1, r)
+                    break
+                r_s = self._residual(dp)
+                s = self._scalars_now()
+                hist.append(((k + 1) * dt, s["Q_in"], s["Q_out"], r_s, its))
+                if progress is not None:
+                    progress(k + 1, {"t": (k + 1) * dt, "Q_out": s["Q_out"], "residual": r_s})
+                if r_s <= self.opt.rtol or (until is not None and r_s <= until):
+                    break
+        finally:
+            self._inv_tau.value = 0.0
+        self._dp = dp
+        r_s = self._residual(dp)
+        if r_s <= self.opt.rtol:
+            self._accept(dp)
+        free_petsc_garbage(self.comm)
+        cols = list(zip(*hist)) if hist else [()] * 5
+        return NSMarch(
+            *(np.asarray(c, dtype=float) for c in cols[:4]),
+            np.asarray(cols[4], dtype=int),
+            steady=bool(r_s <= self.opt.rtol),
+            failed=failed,
+            time=time.perf_counter() - t0,
+        )
 
     # ---- one Newton step of a channel inside a network ---------------------------------------------
     def stage_step(self, dp0: float) -> tuple[float, float]:

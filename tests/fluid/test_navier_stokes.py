@@ -341,6 +341,58 @@ def test_pseudo_transient_continuation_reaches_the_steady_state_the_continuation
         s.destroy()
 
 
+def startup_flux(t: float, dp: float, L: float, H: float, nu: float, eta: float) -> float:
+    """Flux per unit depth of plane Poiseuille flow started from rest at t = 0 (pressure gradient
+    G = dp/L switched on): ``Q = G H³/(12 eta) - Σ_{n odd} 8 G H³/(eta π⁴ n⁴) exp(-n² π² nu t/H²)``
+    (the series solution of u_t = nu u_yy + G/rho, u = 0 at y = 0, H; Σ 8/(π⁴ n⁴) = 1/12)."""
+    G = dp / L
+    n = np.arange(1, 400, 2)
+    return G * H**3 / eta * (1 / 12 - np.sum(8 / (np.pi**4 * n**4) * np.exp(-(n**2) * np.pi**2 * nu * t / H**2)))
+
+
+def test_march_is_first_order_in_time_on_the_start_up_of_poiseuille_flow():
+    """`march` from rest in a straight 2D channel (do-nothing ports: the transient profile is not the
+    Stokes one, and convection vanishes identically) against the series solution of the start-up
+    flow: the flux error at t = 0.05 H²/nu halves with dt (implicit Euler, observed order 1 within
+    0.15), and a long march settles on the exact steady Poiseuille flux and stops there."""
+    L, H = 2.0, 1.0  # eta = rho = 1: nu = 1
+    with gb.session():
+        ns = channel(gb.constricted_channel(L, H, bump_height=0.0, size=0.05), inlet="do-nothing")
+    dp, t_end = 12.0, 0.05
+    errors = []
+    for n in (5, 10, 20):
+        ns.reset()
+        m = ns.march(dp, t_end / n, n)
+        assert not m.failed and m.t.size == n and m.t[-1] == pytest.approx(t_end)
+        assert m.Q_in[-1] == pytest.approx(m.Q_out[-1], rel=1e-10)
+        errors.append(abs(m.Q_out[-1] / startup_flux(t_end, dp, L, H, 1.0, 1.0) - 1))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert errors[-1] < 0.02 and np.all(np.abs(orders - 1) < 0.15), (errors, orders)
+    m = ns.march(dp, 0.05, 200, until=1e-8)  # from t = 0.05 on; e^(-π² t) reaches 1e-8 near t = 2
+    assert m.residual[-1] <= 1e-8 < m.residual[-2] and m.t.size < 200
+    assert m.Q_out[-1] == pytest.approx(dp * H**3 / (12 * L), rel=1e-7)
+    ns.destroy()
+
+
+def test_march_settles_on_the_steady_solution_of_a_deformed_channel(asymmetric):
+    """At Re ~ 100 on the asymmetric bump (convection acting) the march from the Stokes flow settles
+    on the steady solution `solve` finds: steady residual <= rtol, Q equal to 1e-8; the state is
+    accepted as a converged one."""
+    ref = channel(asymmetric)
+    dp = 100.0 / ref.stokes(1.0).Q_out
+    q = ref.solve(dp, u0="stokes")
+    assert q.converged
+    ns = channel(asymmetric)
+    ns.stokes(dp)
+    m = ns.march(dp, 0.5, 400)
+    assert m.steady and not m.failed and m.t.size < 400
+    assert np.all(np.diff(m.residual[-5:]) < 0)  # it settles, not oscillates
+    assert m.Q_out[-1] == pytest.approx(q.Q_out, rel=1e-8)
+    assert ns.solve(dp).newton_iterations == 0  # the accepted state is the warm start
+    for s in (ref, ns):
+        s.destroy()
+
+
 def test_staged_step_is_the_newton_step_at_the_drop_the_network_picks(asymmetric):
     """`stage_step` at one drop and `commit_step` at another take exactly the Newton step at the
     second drop (the residual is affine in Δp), and the staged affine law gives its flux exactly:
