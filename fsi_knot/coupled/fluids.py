@@ -209,8 +209,9 @@ class NavierStokesFluid(StokesFluid):
     # kinetic energy in and the coupling stalls (docs/models.md, "Navier–Stokes")
     # and pseudo-transient continuation where a channel's continuation in Δp gives up: on the
     # membrane of the conforming 25 kPa point the lower channel's branch ends (a bifurcation, not
-    # a fold), and pseudo-time steps find a steady state beyond it (docs/models.md, "Navier–Stokes")
-    ns_options = NSOptions(backflow=1.0, ptc_steps=100)
+    # a fold), and pseudo-time steps find a steady state beyond it (docs/models.md, "Navier–Stokes");
+    # where they do not, the physical transient (`march`) from the last converged state
+    ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150)
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
         super().__init__(scene, geom, comm)

@@ -133,6 +133,9 @@ from .stokes import DIRECT_LIMIT
 
 log = logging.getLogger(__name__)
 INLETS = ("developed", "do-nothing")
+#: a time step of `ChannelNavierStokes.march` is solved to rtol or to this fraction of its initial
+#: residual (the steady residual of the state it starts from), whichever is larger
+STEP_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -157,6 +160,13 @@ class NSOptions:
     # |F_0| / |F|); it finds steady states that Newton's basin around the branch misses
     ptc_steps: int = 0
     ptc_tau0: float = 1e-4  # first pseudo-time step (s): a fraction of the window's convective time
+    # where that fails too (or is off): at most this many steps of the physical transient (`march`,
+    # implicit Euler with step march_dt, Newton per step) from the last converged state scaled to the
+    # target, until the steady residual is below march_settle, then Newton (0: off); it reaches
+    # steady states whose basin neither the continuation nor the pseudo-time path enters
+    march_steps: int = 0
+    march_dt: float = 1e-4  # s
+    march_settle: float = 2e-3  # first steady residual to try Newton from (then a quarter, ...)
 
     def __post_init__(self):
         if self.inlet not in INLETS:
@@ -418,12 +428,13 @@ class ChannelNavierStokes:
         scale = abs(dp) * self._unit_load
         return norm / scale if scale > 0 else (0.0 if norm == 0 else math.inf)
 
-    def _newton_run(self, dp: float, max_it: int) -> tuple[float, int]:
-        """Newton iterations from the current state until converged, diverged or ``max_it``;
-        returns (relative residual, iterations)."""
+    def _newton_run(self, dp: float, max_it: int, tol: float | None = None) -> tuple[float, int]:
+        """Newton iterations from the current state until the relative residual is <= ``tol``
+        (default ``rtol``), diverged or ``max_it``; returns (relative residual, iterations)."""
+        tol = self.opt.rtol if tol is None else tol
         r = r0 = self._residual(dp)
         its = 0
-        while its < max_it and r > self.opt.rtol:
+        while its < max_it and r > tol:
             r_prev = r
             self._newton.step()
             self._done_with_factors()
@@ -467,6 +478,31 @@ class ChannelNavierStokes:
             self._inv_tau.value = 0.0
         log.debug("pseudo-transient continuation at dp = %.6g Pa: %d steps, residual %.3e", dp, its, r)
         return r, its
+
+    def _march_to_steady(self, base, target: float) -> tuple[float, int]:
+        """The `march` fallback of `solve` (`NSOptions.march_steps`): the physical transient at
+        ``target`` from the state ``base = (Δp, values)`` scaled to it, and Newton from the marched
+        state each time the steady residual falls below ``march_settle`` (then a quarter of it,
+        ...), until Newton converges or the steps are spent; returns (residual, Newton iterations).
+        A converged state is accepted."""
+        self._load_state(base[0], base[1], target)
+        left, settle, its_total, r = self.opt.march_steps, self.opt.march_settle, 0, math.inf
+        while left > 0:
+            m = self.march(target, self.opt.march_dt, left, until=settle)
+            left -= m.t.size
+            its_total += int(m.newton_iterations.sum())
+            if m.failed or m.t.size == 0 or not m.residual[-1] <= settle:
+                break
+            marched = self.w.x.array.copy()
+            r, its = self._newton_run(target, self.opt.max_it)
+            its_total += its
+            log.info("march at dp = %g Pa: %d time steps, Newton from there: residual %.2e", target, m.t.size, r)
+            if r <= self.opt.rtol:
+                self._accept(target)
+                return r, its_total
+            self.w.x.array[:] = marched
+            settle *= 0.25
+        return r, its_total
 
     def _scalars_now(self) -> dict:
         red = lambda f: self.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM)
@@ -544,6 +580,11 @@ class ChannelNavierStokes:
                         self._accept(target)
                         log.info("Navier-Stokes: dp = %g Pa reached by %d pseudo-time steps", dp, its)
                         return self._flow(dp, its_total, steps + 1, r, t0)
+                if halvings > self.opt.max_halvings and self.opt.march_steps > 0:
+                    r, its = self._march_to_steady(base, target)
+                    its_total += its
+                    if r <= self.opt.rtol:
+                        return self._flow(dp, its_total, steps + 1, r, t0)
                 if halvings > self.opt.max_halvings:
                     log.warning(
                         "Navier-Stokes: no convergence at dp = %g Pa (reached %g Pa, residual %.2e, %d dofs)",
@@ -598,12 +639,14 @@ class ChannelNavierStokes:
     ) -> NSMarch:
         """The physical transient at the fixed pressure drop ``dp`` (Pa) from the current state:
         ``steps`` implicit-Euler steps of length ``dt`` (s), ``rho (u - u_prev)/dt`` plus the steady
-        residual, each solved by Newton to ``rtol`` (first order in ``dt``; tests: start-up of
-        plane Poiseuille flow). Stops early when the steady residual falls to ``until`` (and
-        always when it falls to ``rtol``: a steady solution, which becomes the warm start of later
-        solves). Unlike `solve`'s pseudo-transient fallback (one Newton iteration per step of a
-        growing pseudo-time step) the path is the time evolution of the flow: a steady state it
-        settles on is stable at this Δp, one it does not settle on is not shown to exist.
+        residual, each solved by Newton to ``rtol`` or to `STEP_RTOL` of its initial residual
+        (first order in ``dt``; tests: start-up of plane Poiseuille flow). Stops early when the
+        steady residual falls to ``until`` (and always when it falls to ``rtol``: a steady
+        solution, which becomes the warm start of later solves). Unlike the pseudo-transient
+        fallback of `solve` (one Newton iteration per step of a growing pseudo-time step) the
+        path is the time evolution of the flow: a steady state it settles on is stable on this
+        geometry at this Δp; where it does not settle, no steady state is shown. `solve` uses it
+        as its last fallback (`NSOptions.march_steps`, `_march_to_steady`).
 
         Assumptions: the geometry and the port pressures are fixed in time (the straight
         segments' inertia and the membrane's motion are not in it), and with a developed inlet
@@ -622,9 +665,10 @@ class ChannelNavierStokes:
             for k in range(int(steps)):
                 self._w_prev.x.array[:] = self.w.x.array
                 self._inv_tau.value = 1.0 / dt
-                r, its = self._newton_run(dp, self.opt.max_it)
+                tol = max(self.opt.rtol, STEP_RTOL * r_s)  # r_s: the step's start (w = w_prev)
+                r, its = self._newton_run(dp, self.opt.max_it, tol)
                 self._inv_tau.value = 0.0
-                if not r <= self.opt.rtol:
+                if not r <= tol:
                     self.w.x.array[:] = self._w_prev.x.array
                     failed = True
                     log.warning("march at dp = %g Pa: Newton failed at step %d (residual %.2e)", dp, k + 1, r)

@@ -341,6 +341,24 @@ def test_pseudo_transient_continuation_reaches_the_steady_state_the_continuation
         s.destroy()
 
 
+def test_march_fallback_reaches_the_steady_state_the_continuation_misses(asymmetric):
+    """The `NSOptions.march_steps` fallback of `solve` (the physical transient, then Newton) where
+    the continuation gives up (the failing solve of the PTC test above, pseudo-time steps off):
+    the target is reached, its steady residual is below rtol and Q is that of a converged
+    continuation (to 1e-8)."""
+    ref = channel(asymmetric, max_it=5)
+    dp = 300.0 / ref.stokes(1.0).Q_out
+    q_ref = ref.solve(dp, u0="stokes")
+    assert q_ref.converged
+    ns = channel(asymmetric, max_it=3, max_halvings=2, march_steps=600, march_dt=5e-4)
+    f = ns.solve(dp, u0="stokes")
+    assert f.converged and f.dp == dp
+    assert ns._inv_tau.value == 0.0 and ns.residual(dp) <= ns.opt.rtol
+    assert f.Q_out == pytest.approx(q_ref.Q_out, rel=1e-8)
+    for s in (ref, ns):
+        s.destroy()
+
+
 def startup_flux(t: float, dp: float, L: float, H: float, nu: float, eta: float) -> float:
     """Flux per unit depth of plane Poiseuille flow started from rest at t = 0 (pressure gradient
     G = dp/L switched on): ``Q = G H³/(12 eta) - Σ_{n odd} 8 G H³/(eta π⁴ n⁴) exp(-n² π² nu t/H²)``
