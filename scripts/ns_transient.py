@@ -9,8 +9,15 @@ continuation in Δp stops short of the drop the coupling iteration asks for. Thi
    (`ChannelNavierStokes.march`, implicit Euler, ``--dt``), from the last converged state scaled
    to the drop, until the steady residual falls to ``--settle`` or ``--steps`` are taken;
 3. tries Newton from the marched state (is it near a steady solution?) and, when it converges,
-   follows that branch down in drop, beside the branch of the continuation followed up from its
-   last converged drop (same geometry): two steady flows at one drop is a fold with hysteresis.
+   follows that branch down in drop; and follows the start state up in drop from its drop.
+
+The start is the last converged state of the failing solve, which may be that of the previous
+geometry (a coupling iteration moved the membrane): its residual on this geometry is printed.
+Measured (``--steps 400``, dt 2e-5 s, 20 min for the march; `docs/models.md`): the start has a
+residual of 2.8e-2 here; the march settles (a damped oscillation of about 4 ms, steady residual
+4e-2 -> 1.3e-3 in 8 ms) and Newton converges from there in 5 iterations, Q = 7.818 ml/min at the
+10.83 kPa drop, on one smooth branch from 6.8 to 11 kPa; Newton from the start at 9.28 kPa lands on
+the same branch. So the steady state exists; the coupling's start is outside its Newton basin.
 
 Usage: python scripts/ns_transient.py [--dt 2e-5] [--steps 300] [--settle 1e-4]
            [--cache results/ns_transient_case.npz] [--json OUT.json] [--plot OUT.png]
@@ -73,7 +80,9 @@ else:
     cs.restore((base, w))
 print(f"lower channel: continuation reached {base / 1e3:.3f} kPa, failed at {target / 1e3:.3f} kPa", flush=True)
 w_base = cs.w.x.array.copy()
-q_base = cs.newton_step(base, 0).Q_out
+start = cs.newton_step(base, 0)
+q_base = start.Q_out
+print(f"the start (Q {q_base * 6e7:.4f} ml/min) has the residual {start.residual:.2e} on this geometry", flush=True)
 
 
 def show(k, s):
@@ -110,7 +119,7 @@ def branch(w0, dp0, direction, stop):
     return out
 
 
-rows = {"upper": [{"drop": base, "Q": q_base, "converged": True}], "lower": []}
+rows = {"start": [{"drop": base, "Q": q_base, "residual": start.residual}], "upper": [], "lower": []}
 if newton.converged:
     S, mu = cs.stability(target)
     rows["lower"] = [{"drop": target, "Q": newton.Q_out, "converged": True, "S": S, "mu": mu}]
@@ -142,11 +151,18 @@ if a.plot:
     axr = ax[0].twinx()
     axr.semilogy(m.t * 1e3, m.residual, "r:", lw=0.8)
     axr.set_ylabel("steady residual", color="r")
-    for name, style in (("upper", "o-"), ("lower", "s-")):
+    labels = {"lower": "from the marched state, down", "upper": "from the start, up"}
+    for name, style in (("lower", "s-"), ("upper", "o")):
         pts = [r for r in rows[name] if r["converged"]]
         if pts:
-            ax[1].plot([r["drop"] / 1e3 for r in pts], [r["Q"] * 6e7 for r in pts], style, label=f"{name} branch")
+            ax[1].plot(
+                [r["drop"] / 1e3 for r in pts], [r["Q"] * 6e7 for r in pts], style, mfc="none", label=labels[name]
+            )
+    r0 = rows["start"][0]
+    ax[1].plot(r0["drop"] / 1e3, r0["Q"] * 6e7, "kx", label=f"start (residual {r0['residual']:.1e} here)")
     ax[1].axvline(target / 1e3, color="r", lw=0.8, ls=":")
-    ax[1].set(xlabel="lower channel drop [kPa]", ylabel="Q [ml/min]", title="steady branches, fixed geometry")
+    ax[1].set(
+        xlabel="lower channel drop [kPa]", ylabel="Q [ml/min]", title="steady states, geometry of the failing solve"
+    )
     ax[1].legend()
     fig.savefig(a.plot, dpi=130)
