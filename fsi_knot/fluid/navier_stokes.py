@@ -504,9 +504,10 @@ class ChannelNavierStokes:
             settle *= 0.25
         return r, its_total
 
-    def _scalars_now(self) -> dict:
+    def _scalars_now(self, names=None) -> dict:
+        """The scalars of the current state (all, or those ``names``)."""
         red = lambda f: self.comm.allreduce(dolfinx.fem.assemble_scalar(f), op=MPI.SUM)
-        return {k: red(f) for k, f in self._scalars.items()}
+        return {k: red(self._scalars[k]) for k in (names or self._scalars)}
 
     def _flow(self, dp, its, steps, r, t0) -> NSFlow:
         free_petsc_garbage(self.comm)  # this call's temporaries (collective, like the solve)
@@ -674,7 +675,7 @@ class ChannelNavierStokes:
                     log.warning("march at dp = %g Pa: Newton failed at step %d (residual %.2e)", dp, k + 1, r)
                     break
                 r_s = self._residual(dp)
-                s = self._scalars_now()
+                s = self._scalars_now(("Q_in", "Q_out"))
                 hist.append(((k + 1) * dt, s["Q_in"], s["Q_out"], r_s, its))
                 if progress is not None:
                     progress(k + 1, {"t": (k + 1) * dt, "Q_out": s["Q_out"], "residual": r_s})
@@ -682,8 +683,7 @@ class ChannelNavierStokes:
                     break
         finally:
             self._inv_tau.value = 0.0
-        self._dp = dp
-        r_s = self._residual(dp)
+        self._dp = dp  # r_s is the steady residual of this state (a failed step restored its start)
         if r_s <= self.opt.rtol:
             self._accept(dp)
         free_petsc_garbage(self.comm)
