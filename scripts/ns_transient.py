@@ -42,6 +42,11 @@ ap.add_argument("--steps", type=int, default=300)
 ap.add_argument("--settle", type=float, default=1e-4, help="stop the march at this steady residual")
 ap.add_argument("--branch-step", type=float, default=0.25, help="kPa between the branch points")
 ap.add_argument("--cache", default="results/ns_transient_case.npz")
+ap.add_argument(
+    "--march-fallback",
+    action="store_true",
+    help="the sweep with the march fallback of the coupled fluid on: the first failure is then a later one",
+)
 ap.add_argument("--json", default=None)
 ap.add_argument("--plot", default=None)
 a = ap.parse_args()
@@ -49,8 +54,9 @@ a = ap.parse_args()
 sc = Scene.paper("conforming")
 numerics = dataclasses.replace(Numerics(), fidelity="navier-stokes", level=0, substeps=0)
 ns = CoupledJunction(sc.replace(numerics=numerics))
+ns.options = dataclasses.replace(ns.options, retreats=0)  # the evaluation that fails, not a shorter step
 cs = ns.fluid.solvers["lower"]
-cs.opt = dataclasses.replace(cs.opt, ptc_steps=0)
+cs.opt = dataclasses.replace(cs.opt, ptc_steps=0, march_steps=cs.opt.march_steps if a.march_fallback else 0)
 if os.path.exists(a.cache):
     c = np.load(a.cache)
     cs.set_displacement(c["dy"] if c["dy"].ndim == 1 else c["dy"][:, 1])
@@ -74,10 +80,12 @@ else:
     fails = [c for c in calls if not c[1]]
     if not fails:
         raise SystemExit("no lower-channel solve failed: nothing to diagnose")
+    print("failing lower-channel solves: " + ", ".join(f"{c[0] / 1e3:.3f} kPa" for c in fails), flush=True)
     target, _, base, dy, (_, w) = fails[-1]
     np.savez(a.cache, dy=dy, w=w, base=base, target=target)
     cs.set_displacement(dy)
     cs.restore((base, w))
+cs.opt = dataclasses.replace(cs.opt, march_steps=0)  # the diagnosis below marches explicitly
 print(f"lower channel: continuation reached {base / 1e3:.3f} kPa, failed at {target / 1e3:.3f} kPa", flush=True)
 w_base = cs.w.x.array.copy()
 start = cs.newton_step(base, 0)

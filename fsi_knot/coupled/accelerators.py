@@ -13,20 +13,24 @@ Three accelerators share one interface (`Accelerator.update(x, x_tilde) -> next 
     across neighbouring points) and near-dependent columns are dropped by QR filtering.
 
 A `Bounds` projection keeps every iterate admissible (the membrane never crosses the walls).
-Convergence uses the relative change of ``x`` and of a scalar output (the flow rate Q).
+Convergence uses the relative change of ``x`` and of a scalar output (the flow rate Q). Where the
+map fails at an iterate (a channel or the membrane finds no solution there), the step from the
+last iterate it evaluated is halved (`CouplingOptions.retreats`).
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
 
-from ..core.errors import SolverError
+from ..core.errors import InputError, SolverError
 from ..core.params import Numerics, check_value
 
 _NUMERICS = Numerics()
+log = logging.getLogger(__name__)
 
 
 def _meta(name: str) -> dict:
@@ -58,6 +62,11 @@ class CouplingOptions:
         (lubrication) to 5e-5 (Stokes, and the rectifier's compressed channel); 0 disables.
     floor_q : the largest Q spread accepted at a floor (1e-4: twenty times below the level-0
         discretisation error of Q, docs/models.md "Speed and accuracy").
+    retreats : where the map fails at an iterate (a `SolverError`: e.g. a Navier–Stokes channel
+        with no steady state it reaches on the membrane an accelerated step proposes), evaluate
+        it again half-way back to the last iterate that succeeded, at most ``retreats`` times;
+        0 fails the point at the first failure. A box-bounded iterate stays admissible, since
+        the segment between two admissible iterates is.
     """
 
     method: str = _NUMERICS.coupling
@@ -70,6 +79,7 @@ class CouplingOptions:
     stall_window: int = 15
     floor: float = 1e-3
     floor_q: float = 1e-4
+    retreats: int = 2
 
     def __post_init__(self):
         for name, key in (
@@ -80,6 +90,8 @@ class CouplingOptions:
             ("reuse", "reuse"),
         ):
             check_value(f"numerics.{key}", getattr(self, name), _meta(key))
+        if not (isinstance(self.retreats, int) and self.retreats >= 0):
+            raise InputError(f"coupling retreats = {self.retreats!r}: must be an integer >= 0")
 
     @classmethod
     def from_numerics(cls, numerics: Numerics) -> "CouplingOptions":
@@ -212,6 +224,20 @@ class FixedPointResult:
     history: list[IterationRecord] = field(default_factory=list)
     output: object = None
     message: str = ""
+    retreats: int = 0  # halved steps where the map failed (`CouplingOptions.retreats`)
+
+
+def _evaluate(G, x: np.ndarray, x_good: np.ndarray | None, retreats: int):
+    """``(x, G(x), halvings)``: where G fails at x and an earlier iterate ``x_good`` succeeded,
+    G at ``x_good + (x - x_good) / 2**j`` for the first j <= ``retreats`` where it does not."""
+    for j in range(retreats + 1):
+        try:
+            return x, G(x), j
+        except SolverError as exc:
+            if x_good is None or j == retreats:
+                raise
+            log.info("coupling: the map failed at an iterate (%s); halving the step back to the last good one", exc)
+            x = x_good + 0.5 * (x - x_good)
 
 
 def solve_fixed_point(
@@ -229,7 +255,10 @@ def solve_fixed_point(
     ``x_scale`` is an absolute floor for the norm of x (so that x ≈ 0 at tiny loads converges).
     ``accept(out)``: a further condition on the map's output for convergence (e.g. a nonlinear
     channel solved inexactly inside the map must have converged too).
-    Non-finite outputs stop the iteration and return ``converged=False`` with the history.
+    Non-finite outputs stop the iteration and return ``converged=False`` with the history. A map
+    that raises `SolverError` at an iterate is retried on the segment back to the last iterate it
+    evaluated (``options.retreats`` halvings); where that fails too, or at the first iterate, the
+    iteration stops with ``converged=False`` and the error in its message.
     """
     accelerator.start_point()
     bounds = bounds or Bounds()
@@ -237,13 +266,23 @@ def solve_fixed_point(
     history: list[IterationRecord] = []
     Q_prev = None
     out = None
+    x_good, halved = None, 0
+
+    def result(x, converged, k, message):
+        if halved:
+            message += f" ({halved} coupling step(s) halved where the map failed)"
+        return FixedPointResult(x, converged, k, history, out, message, halved)
+
     for k in range(1, options.max_iterations + 1):
         try:
-            x_tilde, Q, out = G(x)
+            x, (x_tilde, Q, out), j = _evaluate(G, x, x_good, options.retreats)
         except SolverError as exc:
-            return FixedPointResult(x, False, k - 1, history, out, f"evaluation failed: {exc}")
+            tried = f" (and {options.retreats} halvings of the step)" if x_good is not None and options.retreats else ""
+            return result(x_good if x_good is not None else x, False, k - 1, f"evaluation failed{tried}: {exc}")
+        halved += j
+        x_good = x
         if not (np.all(np.isfinite(x_tilde)) and np.isfinite(Q)):
-            return FixedPointResult(x, False, k, history, out, "non-finite coupling output")
+            return result(x, False, k, "non-finite coupling output")
         res = float(np.linalg.norm(x_tilde - x) / max(np.linalg.norm(x_tilde), x_scale, 1e-300))
         dq = float("inf") if Q_prev is None else abs(Q - Q_prev) / max(abs(Q), 1e-300)
         rec = IterationRecord(k, res, dq, float(Q), float(accelerator.omega))
@@ -251,7 +290,7 @@ def solve_fixed_point(
         if callback:
             callback(rec)
         if res < options.tol and (dq < options.tol or res < 1e-2 * options.tol) and (accept is None or accept(out)):
-            return FixedPointResult(x_tilde, True, k, history, out, "converged")
+            return result(x_tilde, True, k, "converged")
         w = options.stall_window
         if w and k >= 2 * w:
             recent = min(h.residual for h in history[-w:])
@@ -264,25 +303,19 @@ def solve_fixed_point(
                     and spread <= max(options.tol, options.floor_q)
                     and (accept is None or accept(out))
                 ):
-                    return FixedPointResult(
+                    return result(
                         x_tilde,
                         True,
                         k,
-                        history,
-                        out,
                         f"converged in Q (spread {spread:.1e} over the last {w} iterations); the deflection "
                         f"stalls at a residual floor of {recent:.1e} (a contact line moving by a dof)",
                     )
-                return FixedPointResult(
+                return result(
                     x_tilde,
                     False,
                     k,
-                    history,
-                    out,
                     f"stagnated at residual {recent:.2e} after {k} iterations " f"(no 20 % gain in the last {w})",
                 )
         Q_prev = Q
         x = bounds.project(accelerator.update(x, x_tilde))
-    return FixedPointResult(
-        x_tilde, False, options.max_iterations, history, out, f"not converged in {options.max_iterations} iterations"
-    )
+    return result(x_tilde, False, options.max_iterations, f"not converged in {options.max_iterations} iterations")

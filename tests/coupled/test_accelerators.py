@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fsi_knot.core.errors import InputError
+from fsi_knot.core.errors import FluidSolverError, InputError
 from fsi_knot.coupled.accelerators import Bounds, CouplingOptions, make_accelerator, solve_fixed_point
 
 
@@ -161,3 +161,47 @@ def test_a_floor_with_a_settled_flow_is_converged_in_q():
     assert not solve_fixed_point(lambda x: G(x, q_noise=1e-6), np.zeros(4), make_accelerator(strict), strict).converged
     high = solve_fixed_point(lambda x: G(x, amp=1e-2), np.zeros(4), make_accelerator(opt), opt)
     assert not high.converged and "stagnated" in high.message
+
+
+def test_a_failing_evaluation_halves_the_step_back_to_the_last_good_iterate():
+    """A map that has no value beyond x = 1.3 (a channel without a steady state there) around a
+    fixed point at x* = 1: the plain step from x0 = 0 overshoots into the gap, the halved one
+    does not, and IQN-ILS converges to x* from there."""
+    calls = []
+
+    def G(x):
+        calls.append(x.copy())
+        if np.any(x > 1.3):
+            raise FluidSolverError("no steady state here")
+        xt = -1.5 * x + 2.5  # fixed point 1; plain iteration diverges
+        return xt, float(xt.sum()), None
+
+    opt = CouplingOptions(method="constant", omega=1.0, tol=1e-10, max_iterations=100, retreats=0)
+    res = solve_fixed_point(G, np.zeros(2), make_accelerator(opt), opt)
+    assert not res.converged and res.message.startswith("evaluation failed") and res.iterations == 1
+    assert np.array_equal(res.x, np.zeros(2))  # the last iterate that was evaluated
+
+    for method in ("constant", "iqn-ils"):
+        calls.clear()
+        opt = CouplingOptions(method=method, omega=1.0, tol=1e-10, max_iterations=100, retreats=3)
+        res = solve_fixed_point(G, np.zeros(2), make_accelerator(opt), opt)
+        if method == "constant":  # the halved steps cannot make a divergent iteration converge
+            assert not res.converged and res.retreats >= 1
+            continue
+        assert res.converged and res.retreats >= 1 and "halved" in res.message, res.message
+        assert np.allclose(res.x, 1.0, rtol=1e-9)
+    # the first step 0 -> 2.5 fails; its halving lands on 1.25 (the segment back to 0)
+    assert np.allclose(calls[1], 2.5) and np.allclose(calls[2], 1.25)
+
+
+def test_a_map_that_fails_at_the_first_iterate_is_not_retried():
+    calls = []
+
+    def G(x):
+        calls.append(x)
+        raise FluidSolverError("no steady state here")
+
+    opt = CouplingOptions(retreats=3)
+    res = solve_fixed_point(G, np.ones(2), make_accelerator(opt), opt)
+    assert not res.converged and len(calls) == 1 and res.iterations == 0
+    assert "no steady state here" in res.message and "halv" not in res.message
