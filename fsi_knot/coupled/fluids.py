@@ -325,9 +325,21 @@ class NavierStokesFluid(StokesFluid):
             f = cs.solve(dpc)
             if not f.converged:
                 raise FluidSolverError(
-                    f"{side} channel: Navier-Stokes did not converge at dp = {dpc:.4g} Pa " f"(reached {f.dp:.4g} Pa)"
+                    f"{side} channel: Navier-Stokes did not converge at dp = {dpc:.4g} Pa (reached {f.dp:.4g} Pa)"
+                    + self._unsettled(cs, dpc)
                 )
         return f
+
+    @staticmethod
+    def _unsettled(cs, dpc: float) -> str:
+        """What the channel's march fallback saw at the drop ``dpc``, for a failure message."""
+        u = cs.unsettled
+        if u is None or u[0] != dpc:
+            return ""
+        return (
+            f"; its transient did not settle in {u[1] * 1e3:.3g} ms (steady residual {u[2]:.1e} to {u[3]:.1e} "
+            "over the second half: the flow may be unsteady there)"
+        )
 
     def tighten(self, coupling_residual: float) -> None:
         """Set the inexactness of the next response from the coupling residual (Eisenstat-Walker

@@ -312,6 +312,7 @@ class ChannelNavierStokes:
         self.x_ref = mesh.geometry.x.copy()
         self._dp = 0.0  # Δp of the current state w
         self._last = None  # (Δp, copy of w.x.array, geometry count) of the last converged state
+        self.unsettled = None  # the last march fallback that did not settle (`_march_to_steady`)
         self._geometry = 0  # counts set_displacement calls
         self.port_profiles = {}  # developed inlet: {+1: inlet, -1: outlet} (dofs, unit Stokes velocity there)
         self._upstream = 0  # the port (+1 inlet, -1 outlet) whose profile is constrained now (0: none)
@@ -484,13 +485,19 @@ class ChannelNavierStokes:
         ``target`` from the state ``base = (Δp, values)`` scaled to it, and Newton from the marched
         state each time the steady residual falls below ``march_settle`` (then a quarter of it,
         ...), until Newton converges or the steps are spent; returns (residual, Newton iterations).
-        A converged state is accepted."""
+        A converged state is accepted. Where none is reached, `unsettled` describes the march:
+        ``(drop [Pa], time marched [s], min and max of the steady residual over its second
+        half)`` (what a failure message can report: a residual that stays up is a flow that has
+        not settled, maybe an unsteady one); None after a success."""
         self._load_state(base[0], base[1], target)
         left, settle, its_total, r = self.opt.march_steps, self.opt.march_settle, 0, math.inf
+        residuals = []
+        self.unsettled = None
         while left > 0:
             m = self.march(target, self.opt.march_dt, left, until=settle)
             left -= m.t.size
             its_total += int(m.newton_iterations.sum())
+            residuals += m.residual.tolist()
             if m.failed or m.t.size == 0 or not m.residual[-1] <= settle:
                 break
             marched = self.w.x.array.copy()
@@ -502,6 +509,9 @@ class ChannelNavierStokes:
                 return r, its_total
             self.w.x.array[:] = marched
             settle *= 0.25
+        if residuals:
+            late = residuals[len(residuals) // 2 :]
+            self.unsettled = (target, len(residuals) * self.opt.march_dt, min(late), max(late))
         return r, its_total
 
     def _scalars_now(self, names=None) -> dict:

@@ -345,7 +345,8 @@ def test_march_fallback_reaches_the_steady_state_the_continuation_misses(asymmet
     """The `NSOptions.march_steps` fallback of `solve` (the physical transient, then Newton) where
     the continuation gives up (the failing solve of the PTC test above, pseudo-time steps off):
     the target is reached, its steady residual is below rtol and Q is that of a converged
-    continuation (to 1e-8)."""
+    continuation (to 1e-8). With too few time steps it fails, and `unsettled` reports the march:
+    the drop, the time marched (3 steps) and a residual range above rtol."""
     ref = channel(asymmetric, max_it=5)
     dp = 300.0 / ref.stokes(1.0).Q_out
     q_ref = ref.solve(dp, u0="stokes")
@@ -355,7 +356,13 @@ def test_march_fallback_reaches_the_steady_state_the_continuation_misses(asymmet
     assert f.converged and f.dp == dp
     assert ns._inv_tau.value == 0.0 and ns.residual(dp) <= ns.opt.rtol
     assert f.Q_out == pytest.approx(q_ref.Q_out, rel=1e-8)
-    for s in (ref, ns):
+    assert ns.unsettled is None
+    short = channel(asymmetric, max_it=3, max_halvings=2, march_steps=3, march_dt=5e-4)
+    g = short.solve(dp, u0="stokes")
+    assert not g.converged
+    drop, t, lo, hi = short.unsettled
+    assert drop == dp and t == pytest.approx(3 * 5e-4) and short.opt.rtol < lo <= hi
+    for s in (ref, ns, short):
         s.destroy()
 
 
