@@ -25,7 +25,7 @@ DEV_PKGS := ruff==0.8.4 pytest-xdist==3.6.1
 # the fast suite runs on both cores
 TEST_WORKERS ?= 2
 
-.PHONY: setup lint format test test-slow test-all study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick inertia inertia-l1 ns-level2 membrane-law walls knots experiments extremes soft-membrane \
+.PHONY: setup lint format test test-slow test-all study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick tradeoff-ns-l2 inertia inertia-l1 ns-level2 membrane-law walls knots experiments extremes soft-membrane \
         bench clean help $(addprefix study-,$(STUDY_FILES))
 
 help:
@@ -38,6 +38,7 @@ help:
 	@echo "make soft-membrane  the soft membrane (E = 0.2 MPa): lubrication L0/L1, Stokes L0/L1 -> results/soft_membrane.*"
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
+	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (hours; resumable) -> results/tradeoff_ns_l2.h5"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
 	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 9.8 GB, ~1.5 h) -> results/ns_level2.h5"
@@ -145,6 +146,12 @@ inertia-l1: setup
 	$(MPIRUN) $(FSI) study studies/inertia_l1.toml -o $(RESULTS)/inertia_l1.h5 $(STUDY_FLAGS)
 	@# the level-1 Stokes and Navier-Stokes runs at 2, 10, 40 kPa of the trade-off ladder, when it exists
 	$(PY) scripts/inertia.py $(RESULTS)/inertia_l1.h5 $(wildcard $(RESULTS)/tradeoff_quick.h5) --plot $(RESULTS)/inertia_l1.png
+
+tradeoff-ns-l2: setup
+	@mkdir -p $(RESULTS)
+	@# one process (9.8 GB at level 2); hours: resume it with STUDY_FLAGS=--resume until done
+	$(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
+	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
 
 ns-level2: setup
 	@mkdir -p $(RESULTS)

@@ -4,7 +4,7 @@ import argparse
 import json
 from pathlib import Path
 
-from fsi_knot.analysis.tradeoff import analyse, store_analysis, summary
+from fsi_knot.analysis.tradeoff import analyse, incomplete, store_analysis, summary
 from fsi_knot.cli.common import table
 from fsi_knot.results.reader import check_integrity
 from fsi_knot.viz.tradeoff import tradeoff_figure
@@ -13,9 +13,17 @@ ap = argparse.ArgumentParser()
 ap.add_argument("h5")
 ap.add_argument("--plot", default="results/tradeoff.png")
 ap.add_argument("--summary", default="fsi_knot/data/tradeoff_summary.json")
+ap.add_argument(
+    "--with",
+    dest="extra",
+    action="append",
+    default=[],
+    help="a further trade-off file whose runs join the ladder (e.g. results/tradeoff_ns_l2.h5); repeatable",
+)
 a = ap.parse_args()
-check_integrity(a.h5)  # a damaged file can make HDF5 loop: fail in seconds instead
-rows, refs = analyse(a.h5)
+for path in [a.h5, *a.extra]:
+    check_integrity(path)  # a damaged file can make HDF5 loop: fail in seconds instead
+rows, refs = analyse(a.h5, a.extra)
 store_analysis(a.h5, rows, refs)
 for shape, ref in refs.items():
     print(
@@ -47,7 +55,9 @@ print(
     )
 )
 Path(a.summary).write_text(json.dumps(summary(rows), indent=1) + "\n")
-print(f"wrote {a.summary}")
+left = incomplete(rows)
+note = "; left out, not at every pressure yet: " + ", ".join(f"{s} {r}" for s, r in left) if left else ""
+print(f"wrote {a.summary}{note}")
 
 tradeoff_figure(rows, list(refs), a.plot)
 print(f"wrote {a.plot}")

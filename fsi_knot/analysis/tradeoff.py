@@ -10,7 +10,8 @@ rows say ``not asymptotic`` and no order or extrapolation is claimed.
 
 The Navier-Stokes rungs solve other physics, so they are judged against a reference of their own:
 the Stokes reference (without their level) times the inertia ratio ``Q_NS / Q_S`` measured at
-another Navier-Stokes level (the finest other one; same meshes for both fluids). Its error is
+another Navier-Stokes level (the finest other one with a point at that pressure in both fluids;
+same meshes for both fluids). Its error is
 thus that level's discretisation error plus the change of the inertia ratio between the levels;
 a Navier-Stokes level with no other one to take the ratio from has no reference (no rows).
 """
@@ -144,10 +145,23 @@ def _complete(rungs: list[Rung]) -> dict[int, Rung]:
     return {lv: r for lv, r in fam.items() if len(r.dp) == n_full}
 
 
-def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
-    """Rows of (shape, rung, dp) with errors, and the full reference (all levels) per shape."""
+def analyse(path: str | Path, extra=()) -> tuple[list[TradeoffRow], dict]:
+    """Rows of (shape, rung, dp) with errors, and the full reference (all levels) per shape.
+
+    ``extra``: further trade-off files whose runs join those of ``path`` (a rung of the same
+    shape, fidelity and level replaces the one of ``path``): e.g. a Navier-Stokes level run as a
+    study of its own beside a ladder run earlier."""
+    by_shape = read_rungs(path)
+    for other in extra:
+        for shape, rungs in read_rungs(other).items():
+            keep = [
+                r
+                for r in by_shape.get(shape, [])
+                if (r.fidelity, r.level) not in {(x.fidelity, x.level) for x in rungs}
+            ]
+            by_shape[shape] = keep + rungs
     rows, refs = [], {}
-    for shape, rungs in read_rungs(path).items():
+    for shape, rungs in by_shape.items():
         levels = _complete(rungs)
         if not levels:
             continue
@@ -172,15 +186,18 @@ def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
             if exclude not in cache:
                 cache[exclude] = build_reference(levels, exclude)
             ref = cache[exclude]
-            ratio_level = None
-            if r.fidelity == INERTIA_FIDELITY:
-                others = [lv for lv in inertial if lv != r.level]
-                if not others:
-                    continue
-                ratio_level = max(others)
+            others = [lv for lv in inertial if lv != r.level] if r.fidelity == INERTIA_FIDELITY else []
+            if r.fidelity == INERTIA_FIDELITY and not others:
+                continue
             for i, p in enumerate(r.dp):
                 if ref is None:
                     continue
+                ratio_level = None
+                if others:  # the finest other level that has this pressure (in both fluids)
+                    have = [lv for lv in others if _has(inertial[lv], p) and _has(stokes[lv], p)]
+                    if not have:
+                        continue
+                    ratio_level = max(have)
                 k = ref.at(p)
                 gq, gz = ref.Q[k], ref.zeta[k]
                 q_ref, z_ref, label = gq.reference, gz.reference, ""
@@ -211,6 +228,11 @@ def analyse(path: str | Path) -> tuple[list[TradeoffRow], dict]:
     return rows, refs
 
 
+def _has(rung: Rung, dp: float) -> bool:
+    """Whether ``rung`` has a point at the pressure ``dp`` (to 1e-9 relative)."""
+    return bool(np.any(np.abs(rung.dp - dp) <= 1e-9 * max(abs(dp), 1.0)))
+
+
 def inertia_ratio(ns: Rung, st: Rung, dp: float) -> tuple[float, float]:
     """``(Q_NS/Q_S, zeta_NS/zeta_S)`` of two runs at the same level at the pressure nearest ``dp``
     (NaN where either point failed)."""
@@ -218,12 +240,27 @@ def inertia_ratio(ns: Rung, st: Rung, dp: float) -> tuple[float, float]:
     return float(ns.Q[i] / st.Q[j]), float(ns.zeta[i] / st.zeta[j])
 
 
+def incomplete(rows: list[TradeoffRow]) -> list[tuple[str, str]]:
+    """(shape, rung) of the rungs that `summary` leaves out: rows at fewer pressures than the
+    shape's fullest rung."""
+    full: dict = {}
+    for r in rows:
+        full.setdefault(r.shape, {}).setdefault(r.rung, set()).add(r.dp)
+    n = {shape: max(map(len, rungs.values())) for shape, rungs in full.items()}
+    return sorted((shape, rung) for shape, rungs in full.items() for rung, dps in rungs.items() if len(dps) < n[shape])
+
+
 def summary(rows: list[TradeoffRow]) -> dict:
     """{shape: {rung: {"error", "time", "asymptotic"}}} for the auto fidelity: the worst error in Q
     over the pressures, the mean wall time per point (s), and whether every reference it was
-    judged against was in the asymptotic range."""
+    judged against was in the asymptotic range. A rung with rows at fewer pressures than the
+    shape's fullest rung (a run still going) is left out: its worst error would be that of the
+    pressures it has reached (`incomplete` lists them)."""
+    skip = set(incomplete(rows))
     out: dict = {}
     for r in rows:
+        if (r.shape, r.rung) in skip:
+            continue
         d = out.setdefault(r.shape, {}).setdefault(r.rung, {"error": 0.0, "time": 0.0, "n": 0, "asymptotic": True})
         d["error"] = max(d["error"], r.error_Q) if math.isfinite(r.error_Q) else math.inf
         d["time"] += r.time

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fsi_knot.analysis.gci import FS_THREE, FS_TWO, grid_convergence, observed_order
-from fsi_knot.analysis.tradeoff import analyse, summary
+from fsi_knot.analysis.tradeoff import analyse, incomplete, summary
 from fsi_knot.core.scene import Scene, scene_to_toml
 from fsi_knot.results.writer import RunWriter, create_store
 
@@ -206,3 +206,36 @@ def test_files_without_measured_sizes_fall_back_to_the_nominal_ratio(tmp_path):
             write_run(f, f"runs/s/k/stokes_L{lv}", "stokes", lv, q_at(lv), DP)
     _, refs = analyse(path)
     assert refs["rectangular"]["nominal_h"]
+
+
+def test_runs_of_another_file_join_the_ladder_and_an_incomplete_rung_stays_out_of_the_summary(study, tmp_path):
+    """Navier-Stokes levels 0-1 and a level 2 at its first pressure only, in a file of their own:
+    with ``extra`` they are judged as if they were in the ladder's file, a lubrication run there
+    replaces the ladder's, and the level-2 rung has its row but no summary entry (its worst error
+    over one pressure would understate the rung's)."""
+    other = tmp_path / "ns.h5"
+    create_store(other)
+    with h5py.File(other, "a") as f:
+        for lv, r in ((0, 0.90), (1, 0.92)):
+            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, r * q_at(lv), DP, h=H[lv])
+        write_run(f, "runs/s/k/navier-stokes_L2", "navier-stokes", 2, 0.92 * q_at(2)[:1], DP[:1], h=H[2])
+        write_run(f, "runs/s/k/lubrication_L0", "lubrication", 0, 1.10 * q_at(3), DP, h=2e-4)
+    alone, _ = analyse(study)
+    assert not [r for r in alone if r.fidelity == "navier-stokes"]
+    rows, _ = analyse(study, [other])
+    r0 = next(r for r in rows if r.rung == "navier-stokes_L0" and r.dp == DP[0])
+    assert r0.error_Q == pytest.approx(abs(q_at(0)[0] * 0.90 / (Q_INF * 0.92) - 1), rel=1e-8)
+    lub = [r for r in rows if r.rung == "lubrication_L0"]
+    assert len(lub) == len(DP) and lub[0].Q == pytest.approx(1.10 * q_at(3)[0], rel=1e-12)
+    l2 = [r for r in rows if r.rung == "navier-stokes_L2"]
+    assert len(l2) == 1
+    # level 2 has the first pressure only: at the others level 1 takes its place as the ratio's level
+    # (the ratio of the nearest pressure would be another pressure's)
+    for lv in (0, 1):
+        for i, p in enumerate(DP):
+            r = next(r for r in rows if r.rung == f"navier-stokes_L{lv}" and r.dp == p)
+            ratio_level = 2 if i == 0 else 1 - lv
+            assert r.reference.endswith(f"x NS/Stokes L{ratio_level}"), (lv, p, r.reference)
+    s = summary(rows)["rectangular"]
+    assert "navier-stokes_L2" not in s and {"navier-stokes_L0", "navier-stokes_L1", "stokes_L3"} <= set(s)
+    assert incomplete(rows) == [("rectangular", "navier-stokes_L2")]
