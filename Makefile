@@ -149,7 +149,7 @@ inertia-l1: setup
 
 tradeoff-ns-l2: setup
 	@mkdir -p $(RESULTS)
-	@# one process (9.8 GB at level 2); hours: resume it with STUDY_FLAGS=--resume until done
+	@# one process (9.8 GB at level 2); hours: resume it with RESUME=1 until done
 	$(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
 
