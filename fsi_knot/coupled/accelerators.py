@@ -268,17 +268,18 @@ def solve_fixed_point(
     out = None
     x_good, halved = None, 0
 
-    def result(x, converged, k, message):
+    def result(x, converged, k, message, earlier=""):
         if halved:
-            message += f" ({halved} coupling step(s) halved where the map failed)"
+            message += f" ({halved} {earlier}coupling step(s) halved where the map failed)"
         return FixedPointResult(x, converged, k, history, out, message, halved)
 
     for k in range(1, options.max_iterations + 1):
         try:
             x, (x_tilde, Q, out), j = _evaluate(G, x, x_good, options.retreats)
         except SolverError as exc:
-            tried = f" (and {options.retreats} halvings of the step)" if x_good is not None and options.retreats else ""
-            return result(x_good if x_good is not None else x, False, k - 1, f"evaluation failed{tried}: {exc}")
+            tried = f" after {options.retreats} halvings of the step" if x_good is not None and options.retreats else ""
+            x_last = x_good if x_good is not None else x
+            return result(x_last, False, k - 1, f"evaluation failed{tried}: {exc}", earlier="earlier ")
         halved += j
         x_good = x
         if not (np.all(np.isfinite(x_tilde)) and np.isfinite(Q)):
