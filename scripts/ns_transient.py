@@ -19,7 +19,14 @@ residual of 2.8e-2 here; the march settles (a damped oscillation of about 4 ms, 
 10.83 kPa drop, on one smooth branch from 6.8 to 11 kPa; Newton from the start at 9.28 kPa lands on
 the same branch. So the steady state exists; the coupling's start is outside its Newton basin.
 
-Usage: python scripts/ns_transient.py [--dt 2e-5] [--steps 300] [--settle 1e-4]
+``--march-fallback`` runs the sweep with the coupled fluid's march fallback on: it then passes
+that drop and fails first at a later coupling iteration's 14.23 kPa drop. Measured there
+(``--dt 4e-5 --steps 750 --cache results/ns_transient_case14.npz``, 49 min for the march): the
+flow does not settle; over 30 ms Q fluctuates irregularly about 8.064 ml/min (standard deviation
+0.24 %, periods of 3-7 ms), the steady residual stays between 2.5e-3 and 1.1e-2, and Newton from
+the marched state diverges.
+
+Usage: python scripts/ns_transient.py [--dt 2e-5] [--steps 300] [--settle 1e-4] [--march-fallback]
            [--cache results/ns_transient_case.npz] [--json OUT.json] [--plot OUT.png]
 Serial, level 0: about 10 min for the coupled run (skipped with a cache), 2-3 s per time step.
 """
