@@ -154,11 +154,8 @@ def analyse(path: str | Path, extra=()) -> tuple[list[TradeoffRow], dict]:
     by_shape = read_rungs(path)
     for other in extra:
         for shape, rungs in read_rungs(other).items():
-            keep = [
-                r
-                for r in by_shape.get(shape, [])
-                if (r.fidelity, r.level) not in {(x.fidelity, x.level) for x in rungs}
-            ]
+            replaced = {(x.fidelity, x.level) for x in rungs}
+            keep = [r for r in by_shape.get(shape, []) if (r.fidelity, r.level) not in replaced]
             by_shape[shape] = keep + rungs
     rows, refs = [], {}
     for shape, rungs in by_shape.items():
