@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from ..core.params import SIDES
 from ..core.scene import parameter_dim
 from ..results import reader as B
 from ..results import runs as R
-from ..results.schema import validity_names
+from ..results.schema import part_files, validity_names
 from .common import check_plot_path, emit_json, num, table
 
 ML_MIN = "ml/min"
@@ -302,6 +303,7 @@ def _browse(args) -> int:
         recs = B.list_runs(f, path or None, args.filter)
         plot_group = _plot_curves(f, recs, args.plot, "") if args.plot else None
         info = B.file_info(f)
+        parts = [str(q) for q in part_files(Path(f.filename))]
         if args.json:
             emit_json(
                 {
@@ -316,6 +318,7 @@ def _browse(args) -> int:
                     "runs": [r.as_dict() for r in recs],
                     "plot": args.plot,
                     "plot_group": plot_group,
+                    "parts": parts,
                 }
             )
             return 0
@@ -325,6 +328,13 @@ def _browse(args) -> int:
             f"{len(recs)} {what}" + (f" matching {args.filter!r}" if args.filter else "")
         )
         print(_listing(recs, title))
+        if parts:
+            print(
+                f"note: {len(parts)} MPI part file(s) beside it ("
+                + ", ".join(Path(q).name for q in parts[:3])
+                + (", ..." if len(parts) > 3 else "")
+                + ") hold runs of a study under MPI, running or killed: they appear here when it ends or is resumed"
+            )
         if info["calibration"] and not path:
             cal = info["calibration"]
             print(f"calibration: {len(cal)} group(s): " + ", ".join(cal[:6]) + (", ..." if len(cal) > 6 else ""))

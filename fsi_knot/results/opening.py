@@ -46,6 +46,12 @@ def open_results(path: str | Path) -> h5py.File:
         raise damaged(p, exc, "/") from None
     if fmt != S.FORMAT:
         f.close()
+        owner = S.part_owner(p)
+        if owner is not None:
+            raise InputError(
+                f"{str(p)!r} is the part file of rank {owner[1]} of a study under MPI (running, or killed): "
+                f"its runs join {str(owner[0])!r} when the study ends or is resumed (--resume)"
+            )
         raise InputError(f"{str(p)!r} is not an fsi-knot results file (no format={S.FORMAT!r} attribute)")
     return f
 

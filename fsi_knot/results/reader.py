@@ -101,6 +101,9 @@ def resolve_path(f: h5py.File, path: str | None) -> str:
         if any(r.startswith(c) for r in paths):
             return c
     hint = f"; e.g. {paths[0]!r}" if paths else ""
+    parts = S.part_files(Path(f.filename))
+    if parts:
+        hint += f"; {len(parts)} MPI part file(s) beside it hold runs not merged yet"
     raise InputError(f"PATH {path!r}: no run at or under it in {f.filename} ({len(paths)} run(s){hint})")
 
 

@@ -15,6 +15,7 @@ from typing import Sequence
 import h5py
 import numpy as np
 
+from ..results.schema import part_files, part_path  # noqa: F401  (part_path: the runner's)
 from ..results.writer import copy_run, h5_open, merge_runs
 from .spec import RunSpec
 
@@ -41,15 +42,6 @@ def idle_barrier(comm, poll: float = 0.5) -> None:
     req = comm.Ibarrier()
     while not req.Test():
         time.sleep(poll)
-
-
-def part_path(out: Path, rank: int) -> Path:
-    """The part file of ``rank`` beside the results file ``out``."""
-    return out.with_name(f"{out.name}.part{rank}")
-
-
-def part_files(out: Path) -> list[Path]:
-    return sorted(out.parent.glob(out.name + ".part*"))
 
 
 def clear_parts(out: Path) -> None:

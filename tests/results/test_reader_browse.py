@@ -20,7 +20,9 @@ from fsi_knot.core.errors import InputError
 from fsi_knot.core.scene import Scene, scene_to_toml
 from fsi_knot.results import reader as B
 from fsi_knot.results import runs as R
+from fsi_knot.results.schema import part_path
 from fsi_knot.results.writer import RunWriter, create_store
+from fsi_knot.study.scheduler import merge_parts
 
 SCENE_TEXT = scene_to_toml(Scene.paper())
 RUN = "runs/paper_conforming__membrane.E=600000/k12/lubrication_L0"
@@ -335,6 +337,31 @@ def test_bad_input_exit_2_one_line(synthetic, tmp_path):
         r = run_cli(*args)
         assert r.returncode == 2, (args, r.stderr)
         assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, (args, r.stderr)
+
+
+def test_unmerged_mpi_part_files_are_named_not_hidden(tmp_path, capsys):
+    """A study under MPI keeps each rank's runs in a part file until it ends (or is resumed): the
+    listing says so, the part file itself says what it is, and a merge makes the note go."""
+    out = new_file(tmp_path / "s.h5")
+    write_run(out, "runs/a/k12/lubrication_L0", "lubrication", 0, scene_id="a")
+    part = part_path(out, 1)
+    h5py.File(part, "w").close()  # as a rank starts it: no file-level attributes
+    write_run(part, "runs/b/k12/stokes_L0", "stokes", 0, n_done=1, scene_id="b")
+    (tmp_path / "s.h5.partial").write_text("not a part file")
+    assert main(["browse", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "1 run(s)" in text and "note: 1 MPI part file(s) beside it (s.h5.part1) hold runs" in text
+    assert main(["browse", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["parts"] == [str(part)]
+    r = run_cli(str(part))
+    assert r.returncode == 2 and "is the part file of rank 1 of a study under MPI" in r.stderr
+    assert repr(str(out)) in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run_cli(str(out), "runs/b")
+    assert r.returncode == 2 and "1 MPI part file(s) beside it hold runs not merged yet" in r.stderr
+    merge_parts(out)
+    assert not part.exists() and main(["browse", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "2 run(s)" in text and "part file" not in text
 
 
 # ---- a real study written through the library ----------------------------------------------------
