@@ -27,27 +27,6 @@ import h5py
 import numpy as np
 
 FORMAT = "fsi-knot-results"
-#: a study under MPI writes each rank's runs to ``<out>.part<rank>`` beside the results file
-#: (docs/results.md, "MPI part files"); they are merged into it when the study ends or resumes
-_PART = re.compile(r"(.+)\.part(\d+)$")
-
-
-def part_path(out: Path, rank: int) -> Path:
-    """The part file of ``rank`` beside the results file ``out``."""
-    return Path(out).with_name(f"{Path(out).name}.part{rank}")
-
-
-def part_files(out: Path) -> list[Path]:
-    """The part files beside the results file ``out`` (a study under MPI running, or killed)."""
-    out = Path(out)
-    return sorted(p for p in out.parent.glob(out.name + ".part*") if _PART.match(p.name))
-
-
-def part_owner(path: Path) -> tuple[Path, int] | None:
-    """``(results file, rank)`` if ``path`` is named as a part file, else None."""
-    m = _PART.match(Path(path).name)
-    return (Path(path).with_name(m.group(1)), int(m.group(2))) if m else None
-
 FORMAT_VERSION = 1
 RUNS = "runs"
 CALIBRATION = "calibration"
@@ -180,3 +159,26 @@ def run_path(scene_id: str, knot: str, fidelity: str, level: int, label: str | N
 def is_run(obj) -> bool:
     """A run group is an HDF5 group with a ``fidelity`` attribute (the one rule of the layout)."""
     return isinstance(obj, h5py.Group) and "fidelity" in obj.attrs
+
+
+# ---- MPI part files ----------------------------------------------------------------------------
+#: a study under MPI writes each rank's runs to ``<out>.part<rank>`` beside the results file
+#: (docs/results.md, "MPI part files"); they are merged into it when the study ends or resumes
+_PART = re.compile(r"(.+)\.part(\d+)$")
+
+
+def part_path(out: Path, rank: int) -> Path:
+    """The part file of ``rank`` beside the results file ``out``."""
+    return Path(out).with_name(f"{Path(out).name}.part{rank}")
+
+
+def part_files(out: Path) -> list[Path]:
+    """The part files beside the results file ``out`` (a study under MPI running, or killed)."""
+    out = Path(out)
+    return sorted(p for p in out.parent.glob(out.name + ".part*") if _PART.match(p.name))
+
+
+def part_owner(path: Path) -> tuple[Path, int] | None:
+    """``(results file, rank)`` if ``path`` is named as a part file, else None."""
+    m = _PART.match(Path(path).name)
+    return (Path(path).with_name(m.group(1)), int(m.group(2))) if m else None
