@@ -119,7 +119,8 @@ def run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choic
         checks = _Warnings(spec.scene)
         done = 0
         for i in range(n0, len(spec.dp)):
-            r = junction.solve(float(spec.dp[i]))
+            dp = float(spec.dp[i])
+            r = junction.solve(dp, callback=lambda rec, dp=dp: tick(0, spec, live=(dp, rec)))
             columns, new = checks.check(r)
             for msg in new:
                 log.warning("%s: %s", spec.path, msg)
@@ -193,7 +194,17 @@ def run_study(
 
         bar = tqdm(total=total, unit="pt", desc=f"study {study.name}", dynamic_ncols=True)
 
-    def tick(n, spec, point=None):
+    def tick(n, spec, point=None, live=None):
+        """Progress: ``n`` points done (``point`` the last), or ``live = (dp, IterationRecord)``: a
+        coupling iteration of the point in flight (a point can take an hour at the extremes)."""
+        if live is not None:
+            dp, rec = live
+            if bar is not None:
+                bar.set_postfix_str(
+                    f"{spec.fidelity} L{spec.level} dp={dp / 1e3:.3g} kPa: iteration {rec.iteration}, "
+                    f"residual {rec.residual:.1e}"
+                )
+            return
         if bar is not None:
             bar.update(n)
             if point is not None:

@@ -178,3 +178,13 @@ def test_mpi_study_equals_serial(tmp_path):
         assert a[name]["_n"] == b[name]["_n"]
         assert np.array_equal(a[name]["dp"], b[name]["dp"])
         assert np.allclose(a[name]["Q"], b[name]["Q"], rtol=1e-9)
+
+
+@pytest.mark.fem
+def test_progress_shows_the_coupling_iterations_of_the_point_in_flight(tmp_path, capsys):
+    """A point can take an hour at the extremes: the bar's postfix follows its coupling iterations."""
+    p = study_file(tmp_path, fidelities='["lubrication"]', points=2)
+    run_study(load_study(p), tmp_path / "r.h5", progress=True)
+    err = capsys.readouterr().err
+    assert "lubrication L0 dp=40 kPa: iteration 1, residual" in err
+    assert "lubrication L0 dp=40 kPa ok" in err  # and the point's outcome once done
