@@ -91,8 +91,12 @@ def run_reduced(spec: RunSpec, path: Path, choice: Choice | None = None) -> int:
     return len(spec.dp)
 
 
-def run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choice: Choice | None = None) -> int:
+def run_coupled(
+    spec: RunSpec, path: Path, comm, store_fields: bool, tick, choice: Choice | None = None, follow=None
+) -> int:
     """Solve the points of ``spec`` not yet stored in ``path``; the number solved now.
+    ``tick(n, spec, point)`` after each stored point, ``follow(spec, dp, IterationRecord)`` after
+    each coupling iteration (both progress only).
 
     Collective over ``comm`` (the junction's communicator); rank 0 of it writes.
     """
@@ -120,7 +124,7 @@ def run_coupled(spec: RunSpec, path: Path, comm, store_fields: bool, tick, choic
         done = 0
         for i in range(n0, len(spec.dp)):
             dp = float(spec.dp[i])
-            r = junction.solve(dp, callback=lambda rec, dp=dp: tick(0, spec, live=(dp, rec)))
+            r = junction.solve(dp, callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None)
             columns, new = checks.check(r)
             for msg in new:
                 log.warning("%s: %s", spec.path, msg)
@@ -194,24 +198,14 @@ def run_study(
 
         bar = tqdm(total=total, unit="pt", desc=f"study {study.name}", dynamic_ncols=True)
 
-    def tick(n, spec, point=None, live=None):
-        """Progress: ``n`` points done (``point`` the last), or ``live = (dp, IterationRecord)``: a
-        coupling iteration of the point in flight (a point can take an hour at the extremes)."""
-        if live is not None:
-            dp, rec = live
-            if bar is not None:
-                bar.set_postfix_str(
-                    f"{spec.fidelity} L{spec.level} dp={dp / 1e3:.3g} kPa: iteration {rec.iteration}, "
-                    f"residual {rec.residual:.1e}"
-                )
-            return
+    def label(spec, dp):
+        return f"{spec.fidelity} L{spec.level} dp={dp / 1e3:.3g} kPa"
+
+    def tick(n, spec, point=None):
         if bar is not None:
             bar.update(n)
             if point is not None:
-                bar.set_postfix_str(
-                    f"{spec.fidelity} L{spec.level} dp={point.dp / 1e3:.3g} kPa "
-                    f"{'ok' if point.converged else 'FAILED'}"
-                )
+                bar.set_postfix_str(f"{label(spec, point.dp)} {'ok' if point.converged else 'FAILED'}")
         elif point is not None:
             log.info(
                 "rank %d: %s dp = %g Pa %s",
@@ -220,6 +214,11 @@ def run_study(
                 point.dp,
                 "converged" if point.converged else "FAILED",
             )
+
+    def follow(spec, dp, rec):
+        """A coupling iteration ``rec`` of the point in flight (one can take an hour at the extremes)."""
+        if bar is not None:
+            bar.set_postfix_str(f"{label(spec, dp)}: iteration {rec.iteration}, residual {rec.residual:.1e}")
 
     summary = {}
     for s in mine:
@@ -239,7 +238,7 @@ def run_study(
             n = run_reduced(s, target, choice)
             tick(n - status.get(s.path, ("", 0))[1], s)
         else:
-            n = run_coupled(s, target, MPI.COMM_SELF, study.fields, tick, choice)
+            n = run_coupled(s, target, MPI.COMM_SELF, study.fields, tick, choice, follow)
         summary[s.path] = n
     if bar is not None:
         bar.close()
