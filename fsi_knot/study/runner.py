@@ -20,6 +20,7 @@ from ..core.errors import InputError
 from ..fem.compat import MPI
 from ..reduced.network import KnotNetwork, reduced_curve
 from ..results.reader import run_status
+from ..results.schema import part_path
 from ..results.writer import RunWriter, check_output_path, create_store, open_store
 from . import scheduler
 from .spec import RunSpec, Study
@@ -188,7 +189,7 @@ def run_study(
     status = comm.bcast(run_status(out) if comm.rank == 0 else None, root=0)
     todo = [s for s in study.runs if status.get(s.path, ("", 0))[0] != "done"]
     mine = scheduler.share_out(todo, comm.size, order=study.runs)[comm.rank]
-    target = out if comm.size == 1 else scheduler.part_path(out, comm.rank)
+    target = out if comm.size == 1 else part_path(out, comm.rank)
     if comm.size > 1 and mine:
         scheduler.continue_in_part(out, target, mine)
     total = sum(len(s.dp) - status.get(s.path, ("", 0))[1] for s in mine)

@@ -15,7 +15,7 @@ from typing import Sequence
 import h5py
 import numpy as np
 
-from ..results.schema import part_files, part_path  # noqa: F401  (part_path: the runner's)
+from ..results.schema import part_files
 from ..results.writer import copy_run, h5_open, merge_runs
 from .spec import RunSpec
 
