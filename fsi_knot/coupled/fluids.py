@@ -320,9 +320,10 @@ class NavierStokesFluid(StokesFluid):
         f = cs.newton_step(dpc, self.newton_steps, scale=True, until=self.FORCING)
         if not f.residual <= self.FORCING:
             # Newton left its basin (e.g. a large step of the geometry): back to the state before,
-            # and a full solve with continuation in dp (the only nested solve, as a fallback)
+            # and a full solve with continuation in dp (the only nested solve, as a fallback),
+            # without repeating the Newton run at dpc from that state that just failed
             cs.restore(state)
-            f = cs.solve(dpc)
+            f = cs.solve(dpc, direct=False)
             if not f.converged:
                 raise FluidSolverError(
                     f"{side} channel: Navier-Stokes did not converge at dp = {dpc:.4g} Pa (reached {f.dp:.4g} Pa)"

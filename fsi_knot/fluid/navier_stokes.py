@@ -77,12 +77,16 @@ geometry it was computed) scaled by ``Δp / Δp_state`` (a warm start, exact for
 Stokes start. A step that does not reduce ``|F|`` is halved (up to `NSOptions.backtracks`
 times). Converged when ``|F(w)| <= rtol |F(0)|``: the l2 norm of the residual vector (of the
 restricted problem for a developed inlet) relative to that of the port load of ``Δp``, ``F(0)``
-without the inlet constraint (the ``residual`` of every result is this ratio). Where Newton
-fails (diverges or ``max_it``) the step from the last converged ``Δp`` is halved, at most
-``max_halvings`` times, and doubled again after a success (continuation). When that gives up,
+without the inlet constraint (the ``residual`` of every result is this ratio). A Newton run
+fails when it diverges, stalls (``|F|`` not halved in `NSOptions.stall` iterations) or reaches
+``max_it``; then the step from the last ``Δp`` converged on this geometry (0 after a move of the
+geometry) is halved, at most ``max_halvings`` times, and doubled again after a success
+(continuation). When that gives up,
 `NSOptions.ptc_steps` > 0 tries pseudo-transient continuation (Kelley & Keyes 1998) at the
-target from the last converged state: implicit-Euler steps ``rho (u - u_prev)/tau`` of growing
-``tau`` (switched evolution relaxation), one Newton iteration each. What it returns is judged by
+target from the better start (smaller residual there) of the last converged state and the one
+the solve began from: implicit-Euler steps ``rho (u - u_prev)/tau`` of growing ``tau``
+(switched evolution relaxation), one Newton iteration each, stopped when the residual grows
+`NSOptions.ptc_divergence`-fold. What it returns is judged by
 the steady residual alone, so a converged result is a steady solution; which one (of several,
 past a bifurcation) is that of the pseudo-time path, and its stability is not tested.
 `newton_step` takes ``k`` iterations from the current state without continuation: what a
@@ -136,6 +140,10 @@ INLETS = ("developed", "do-nothing")
 #: a time step of `ChannelNavierStokes.march` is solved to rtol or to this fraction of its initial
 #: residual (the steady residual of the state it starts from), whichever is larger
 STEP_RTOL = 1e-6
+#: a shortened time step of `ChannelNavierStokes.march` doubles back towards dt after a step whose
+#: Newton iteration took at most this many iterations (else the full step was measured to fail
+#: again at every step of a 16.6 kPa march: 20 wasted iterations each)
+EASY_STEP = 5
 
 
 @dataclass(frozen=True)
@@ -147,6 +155,11 @@ class NSOptions:
     max_halvings: int = 6  # continuation: at most this many halvings of the Δp step in one solve
     divergence: float = 1e4  # a Newton run stops when |F| exceeds this times its starting value
     backtracks: int = 4  # halvings of a Newton step that does not reduce |F| (0: plain Newton)
+    # a Newton run stops (failed) when its last `stall` iterations did not bring |F| below half the
+    # best value before them (0: never). Newton in its basin, damped or not, does that easily; out
+    # of it |F| wanders on a plateau or grows, and a run left to max_it or to the divergence bound
+    # cost up to max_it factorisations for nothing (measured in docs/models.md, "Cost of a failure")
+    stall: int = 4
     inlet: str = "developed"  # "developed" (inflow profile = Stokes port profile x a free amplitude) or "do-nothing"
     backflow: float = 0.0  # directional backflow stabilisation on the downstream port (0 off, 1 full)
     skew: bool = False  # Temam's skew-symmetric convective form instead of (∇u u)·v
@@ -160,6 +173,9 @@ class NSOptions:
     # |F_0| / |F|); it finds steady states that Newton's basin around the branch misses
     ptc_steps: int = 0
     ptc_tau0: float = 1e-4  # first pseudo-time step (s): a fraction of the window's convective time
+    # pseudo-transient continuation stops (failed) when the steady residual exceeds this times its
+    # start (measured: a failing run went from 0.38 to 6e4 in its 100 steps)
+    ptc_divergence: float = 100.0
     # where that fails too (or is off): at most this many steps of the physical transient (`march`,
     # implicit Euler with step march_dt, Newton per step) from the last converged state scaled to the
     # target, until the steady residual is below march_settle, then Newton (0: off); it reaches
@@ -167,6 +183,11 @@ class NSOptions:
     march_steps: int = 0
     march_dt: float = 1e-4  # s
     march_settle: float = 2e-3  # first steady residual to try Newton from (then a quarter, ...)
+    march_retries: int = 2  # halvings of a time step whose Newton iteration fails (then the march fails)
+    # the fallback march stops, unsettled, when the smallest steady residual of its last
+    # march_window steps is not below 0.8 x that of the march_window steps before (0: never): a
+    # flow that does not settle keeps a residual plateau (docs/models.md, "Cost of a failure")
+    march_window: int = 30
 
     def __post_init__(self):
         if self.inlet not in INLETS:
@@ -181,7 +202,7 @@ class NSFlow:
     """
 
     dp: float  # pressure drop inlet - outlet (Pa) of the state: the target, or when not converged
-    #            the last Δp reached by the continuation (0: none)
+    #            the last Δp the continuation reached on this geometry (0: none)
     Q_in: float  # flux into the inlet (m^3/s; area per second in 2D)
     Q_out: float  # flux out of the outlet
     newton_iterations: int  # Newton iterations of this call (all continuation steps)
@@ -209,7 +230,7 @@ class NSFlow:
 class NSMarch:
     """History of `ChannelNavierStokes.march` (SI), one entry per implicit-Euler time step."""
 
-    t: np.ndarray  # time at the end of each step (s)
+    t: np.ndarray  # time at the end of each step (s; steps are dt, or shorter after a retry)
     Q_in: np.ndarray  # flux into the inlet (m^3/s)
     Q_out: np.ndarray  # flux out of the outlet
     residual: np.ndarray  # STEADY |F(w)|/|F(0)| of the state after each step
@@ -217,6 +238,7 @@ class NSMarch:
     steady: bool  # the last state's steady residual is <= rtol (it is a steady solution)
     failed: bool  # a step's Newton iteration did not converge (the march stopped before it)
     time: float  # wall time (s)
+    plateau: bool = False  # stopped by ``window``: the steady residual stopped falling
 
 
 class ChannelNavierStokes:
@@ -431,10 +453,11 @@ class ChannelNavierStokes:
 
     def _newton_run(self, dp: float, max_it: int, tol: float | None = None) -> tuple[float, int]:
         """Newton iterations from the current state until the relative residual is <= ``tol``
-        (default ``rtol``), diverged or ``max_it``; returns (relative residual, iterations)."""
+        (default ``rtol``), diverged, stalled (`NSOptions.stall`) or ``max_it``; returns
+        (relative residual, iterations)."""
         tol = self.opt.rtol if tol is None else tol
         r = r0 = self._residual(dp)
-        its = 0
+        its, history = 0, [r0]
         while its < max_it and r > tol:
             r_prev = r
             self._newton.step()
@@ -449,7 +472,11 @@ class ChannelNavierStokes:
                 lam *= 0.5
                 self._newton.x.axpy(lam, self._newton.dx)
                 r = self._residual(dp)
+            history.append(r)
             if not math.isfinite(r) or r > self.opt.divergence * max(r0, 1.0):
+                break
+            k = self.opt.stall
+            if k and its >= k and r > tol and not min(history[-k:]) < 0.5 * min(history[:-k]):
                 break
         log.debug("Newton at dp = %.6g Pa: %d iterations, residual %.3e -> %.3e", dp, its, r0, r)
         return r, its
@@ -466,6 +493,8 @@ class ChannelNavierStokes:
                 self._inv_tau.value = 0.0
                 r = self._residual(dp)
                 if r <= self.opt.rtol or not math.isfinite(r) or its >= self.opt.ptc_steps:
+                    break
+                if r0 is not None and r > self.opt.ptc_divergence * r0:
                     break
                 r0 = r if r0 is None else r0
                 self._inv_tau.value = r / (tau0 * r0)  # SER: tau = tau0 |F_0| / |F|
@@ -491,14 +520,15 @@ class ChannelNavierStokes:
         not settled, maybe an unsteady one); None after a success."""
         self._load_state(base[0], base[1], target)
         left, settle, its_total, r = self.opt.march_steps, self.opt.march_settle, 0, math.inf
-        residuals = []
+        residuals, marched = [], 0.0
         self.unsettled = None
         while left > 0:
-            m = self.march(target, self.opt.march_dt, left, until=settle)
+            m = self.march(target, self.opt.march_dt, left, until=settle, window=self.opt.march_window)
             left -= m.t.size
             its_total += int(m.newton_iterations.sum())
             residuals += m.residual.tolist()
-            if m.failed or m.t.size == 0 or not m.residual[-1] <= settle:
+            marched += float(m.t[-1]) if m.t.size else 0.0
+            if m.failed or m.plateau or m.t.size == 0 or not m.residual[-1] <= settle:
                 break
             marched = self.w.x.array.copy()
             r, its = self._newton_run(target, self.opt.max_it)
@@ -511,8 +541,22 @@ class ChannelNavierStokes:
             settle *= 0.25
         if residuals:
             late = residuals[len(residuals) // 2 :]
-            self.unsettled = (target, len(residuals) * self.opt.march_dt, min(late), max(late))
+            self.unsettled = (target, marched, min(late), max(late))
         return r, its_total
+
+    def _nearest(self, dp: float, starts, scale: bool):
+        """Of the states ``starts`` (``(Δp, values)`` pairs), the one with the smallest steady
+        residual at ``dp``, loaded as it is or (``scale``) scaled to ``dp``: the start of a
+        fallback. After a move of the geometry the last state converged on it may lie at a far
+        lower drop than the target, and the converged state of the old geometry near the target
+        may be the better start, or not."""
+        best, r_best = starts[0], math.inf
+        for cand in starts:
+            self._load_state(cand[0], cand[1], dp if scale else cand[0])
+            r = self._residual(dp)
+            if r < r_best:
+                best, r_best = cand, r
+        return best
 
     def _scalars_now(self, names=None) -> dict:
         """The scalars of the current state (all, or those ``names``)."""
@@ -536,7 +580,7 @@ class ChannelNavierStokes:
         self._last = (dp, self.w.x.array.copy(), self._geometry)
 
     # ---- solves -------------------------------------------------------------------------------------
-    def solve(self, dp: float, u0=None) -> NSFlow:
+    def solve(self, dp: float, u0=None, direct: bool = True) -> NSFlow:
         """Steady Navier-Stokes for the pressure drop ``dp`` (Pa) on the current geometry.
 
         ``u0``: the start. None (default): the current state of this channel (the last solve, or
@@ -545,9 +589,13 @@ class ChannelNavierStokes:
         solution at ``dp``; an array of the local values of `w` (``w.x.array``, ghosts included)
         or a Function of `W`: that state as it is. Where Newton fails, continuation in Δp from the
         last converged state (on this geometry or, after a move, on the previous one), or from 0.
-        When the target is not reached, the result has ``converged = False``, and its ``dp``,
-        fluxes and the state are those of the last converged Δp (the caller decides: a coupled
-        point would raise `FluidSolverError`).
+        The halvings of a Δp step shorten it towards the last Δp converged on this geometry (0
+        when the base is of another geometry). ``direct=False``: skip Newton at the target from
+        the start and begin with the halved step (a caller whose Newton run from that start just
+        failed: `newton_step` from the same state). When the target is not reached, the result has
+        ``converged = False``, its ``dp`` is the last Δp converged on this geometry (0: none),
+        and its fluxes and the state are those of the continuation's base (the caller decides: a
+        coupled point would raise `FluidSolverError`).
         """
         t0 = time.perf_counter()
         dp = float(dp)
@@ -568,23 +616,35 @@ class ChannelNavierStokes:
         else:
             self.w.x.array[:] = u0.x.array if hasattr(u0, "x") else np.asarray(u0)
             self._newton.project()  # a developed inlet: onto the profile
+        # the halvings shorten the step from the anchor: the base's Δp when it was converged on this
+        # geometry, else 0 (a base of another geometry is a start, not a solution here, and halving
+        # towards its Δp when that is near the target does not lower the Reynolds number: after
+        # a coupling step near contact that cost max_halvings x max_it factorisations for nothing)
+        same = last is not None and last[2] == self._geometry and base[1] is not None
+        anchor = base[0] if same else 0.0
+        origin = base  # the fallbacks below start from it or from the last converged state
         its_total, steps, halvings = 0, 0, 0
-        target, step = dp, dp - base[0]
+        target, step = dp, dp - anchor
         trial = dp
+        if not direct:
+            halvings, step = 1, 0.5 * (dp - anchor)
+            trial = anchor + step
+            self._load_state(base[0], base[1], trial)
         while True:
             r, its = self._newton_run(trial, self.opt.max_it)
             its_total += its
             if r <= self.opt.rtol:
                 steps += 1
                 self._accept(trial)
-                base = self._last[:2]
+                base, anchor = self._last[:2], trial
                 if trial == target:
                     return self._flow(dp, its_total, steps, r, t0)
                 step = min(2.0 * step, target - trial) if step > 0 else max(2.0 * step, target - trial)
             else:
                 halvings += 1
                 if halvings > self.opt.max_halvings and self.opt.ptc_steps > 0:
-                    self._load_state(base[0], base[1], base[0])
+                    start = self._nearest(target, (base, origin), scale=False)
+                    self._load_state(start[0], start[1], start[0])
                     r, its = self._pseudo_transient(target)
                     its_total += its
                     if r <= self.opt.rtol:
@@ -592,24 +652,25 @@ class ChannelNavierStokes:
                         log.info("Navier-Stokes: dp = %g Pa reached by %d pseudo-time steps", dp, its)
                         return self._flow(dp, its_total, steps + 1, r, t0)
                 if halvings > self.opt.max_halvings and self.opt.march_steps > 0:
-                    r, its = self._march_to_steady(base, target)
+                    r, its = self._march_to_steady(self._nearest(target, (base, origin), scale=True), target)
                     its_total += its
                     if r <= self.opt.rtol:
                         return self._flow(dp, its_total, steps + 1, r, t0)
                 if halvings > self.opt.max_halvings:
                     log.warning(
-                        "Navier-Stokes: no convergence at dp = %g Pa (reached %g Pa, residual %.2e, %d dofs)",
+                        "Navier-Stokes: no convergence at dp = %g Pa (reached %g Pa on this geometry, "
+                        "residual %.2e, %d dofs)",
                         dp,
-                        base[0],
+                        anchor,
                         r,
                         self.num_dofs,
                     )
                     self._load_state(base[0], base[1], base[0])
                     self._dp = base[0]
                     flow = self._flow(base[0], its_total, steps, r, t0)
-                    return dataclasses.replace(flow, converged=False)
-                step = 0.5 * (trial - base[0])
-            trial = base[0] + step
+                    return dataclasses.replace(flow, dp=anchor, converged=False)
+                step = 0.5 * (trial - anchor)
+            trial = anchor + step
             if abs(target - trial) <= 1e-12 * abs(target):
                 trial = target
             self._load_state(base[0], base[1], trial)
@@ -646,12 +707,22 @@ class ChannelNavierStokes:
         return self._flow(dp, its, 0, r, t0)
 
     def march(
-        self, dp: float, dt: float, steps: int, until: float | None = None, scale: bool = False, progress=None
+        self,
+        dp: float,
+        dt: float,
+        steps: int,
+        until: float | None = None,
+        scale: bool = False,
+        progress=None,
+        window: int = 0,
     ) -> NSMarch:
         """The physical transient at the fixed pressure drop ``dp`` (Pa) from the current state:
         ``steps`` implicit-Euler steps of length ``dt`` (s), ``rho (u - u_prev)/dt`` plus the steady
         residual, each solved by Newton to ``rtol`` or to `STEP_RTOL` of its initial residual
-        (first order in ``dt``; tests: start-up of plane Poiseuille flow). Stops early when the
+        (first order in ``dt``; tests: start-up of plane Poiseuille flow). A step whose Newton
+        iteration fails is retried with half the step (`NSOptions.march_retries` times; the step
+        doubles back towards ``dt`` after a step that converged in at most `EASY_STEP`
+        iterations). Stops early when the
         steady residual falls to ``until`` (and always when it falls to ``rtol``: a steady
         solution, which becomes the warm start of later solves). Unlike the pseudo-transient
         fallback of `solve` (one Newton iteration per step of a growing pseudo-time step) the
@@ -663,34 +734,53 @@ class ChannelNavierStokes:
         segments' inertia and the membrane's motion are not in it), and with a developed inlet
         the inflow stays a multiple of the Stokes port profile (quasi-developed inflow). ``scale``:
         first scale the state from its Δp to ``dp``. ``progress(k, flow_dict)``: called after
-        every step (e.g. a progress bar). A step whose Newton iteration fails ends the march with
-        the state of the step before it (``failed``)."""
+        every step (e.g. a progress bar). A step whose Newton iteration fails at its shortest
+        length ends the march with the state of the step before it (``failed``). ``window`` > 0:
+        stop (``plateau``) once the smallest steady residual of the last ``window`` steps is not
+        below 0.8 times that of the ``window`` steps before them."""
         t0 = time.perf_counter()
         dp, dt = float(dp), float(dt)
         if not dt > 0.0 or int(steps) < 1:
             raise ValueError(f"march: dt = {dt:g} s must be > 0 and steps = {steps} >= 1")
         if scale and self._dp != 0.0 and dp != self._dp:
             self._load_state(self._dp, self.w.x.array.copy(), dp)
-        hist, failed, r_s = [], False, self._residual(dp)
+        hist, failed, plateau, r_s, t, h = [], False, False, self._residual(dp), 0.0, dt
         try:
             for k in range(int(steps)):
                 self._w_prev.x.array[:] = self.w.x.array
-                self._inv_tau.value = 1.0 / dt
                 tol = max(self.opt.rtol, STEP_RTOL * r_s)  # r_s: the step's start (w = w_prev)
-                r, its = self._newton_run(dp, self.opt.max_it, tol)
-                self._inv_tau.value = 0.0
-                if not r <= tol:
+                its = 0
+                for retry in range(self.opt.march_retries + 1):
+                    self._inv_tau.value = 1.0 / h
+                    r, more = self._newton_run(dp, self.opt.max_it, tol)
+                    its += more
+                    self._inv_tau.value = 0.0
+                    if r <= tol:
+                        break
                     self.w.x.array[:] = self._w_prev.x.array
+                    if retry < self.opt.march_retries:
+                        h *= 0.5
+                        log.info("march at dp = %g Pa: step %d retried with dt = %.3g s", dp, k + 1, h)
+                if not r <= tol:
                     failed = True
                     log.warning("march at dp = %g Pa: Newton failed at step %d (residual %.2e)", dp, k + 1, r)
                     break
+                t += h
+                if more <= EASY_STEP:
+                    h = min(dt, 2.0 * h)  # back towards dt after a shortened step that came easily
                 r_s = self._residual(dp)
                 s = self._scalars_now(("Q_in", "Q_out"))
-                hist.append(((k + 1) * dt, s["Q_in"], s["Q_out"], r_s, its))
+                hist.append((t, s["Q_in"], s["Q_out"], r_s, its))
                 if progress is not None:
-                    progress(k + 1, {"t": (k + 1) * dt, "Q_out": s["Q_out"], "residual": r_s})
+                    progress(k + 1, {"t": t, "Q_out": s["Q_out"], "residual": r_s})
                 if r_s <= self.opt.rtol or (until is not None and r_s <= until):
                     break
+                if window and len(hist) >= 2 * window:
+                    recent = [h_[3] for h_ in hist[-2 * window :]]
+                    if not min(recent[window:]) < 0.8 * min(recent[:window]):
+                        plateau = True
+                        log.info("march at dp = %g Pa: residual plateau at %.2e after %d steps", dp, r_s, k + 1)
+                        break
         finally:
             self._inv_tau.value = 0.0
         self._dp = dp  # r_s is the steady residual of this state (a failed step restored its start)
@@ -704,6 +794,7 @@ class ChannelNavierStokes:
             steady=bool(r_s <= self.opt.rtol),
             failed=failed,
             time=time.perf_counter() - t0,
+            plateau=plateau,
         )
 
     # ---- one Newton step of a channel inside a network ---------------------------------------------

@@ -319,6 +319,63 @@ def test_newton_steps_warm_start_and_continuation(asymmetric):
         s.destroy()
 
 
+def narrowed(ns, amplitude=0.3):
+    """A coupling step's move of the geometry: the roof of `deformed`, pushed further down."""
+    x = ns.x_ref
+    ns.set_displacement(-amplitude * np.exp(-4 * (x[:, 0] - 0.3) ** 2) * x[:, 1])
+
+
+def test_a_newton_run_out_of_its_basin_stops_at_its_stall_window(asymmetric):
+    """Re ~ 600, converged, then the roof narrowed (`narrowed`): Newton from the old state at the
+    same drop wanders with |F|/|F(0)| between 0.04 and 0.5 for all of max_it = 20 iterations
+    (measured). With the stall window (`NSOptions.stall` = 4: |F| not halved in 4 iterations)
+    the same run stops after a few, unconverged, at a residual of that plateau."""
+    out = {}
+    for stall in (0, 4):
+        ns = channel(asymmetric, stall=stall)
+        dp = 600.0 / ns.stokes(1.0).Q_out
+        assert ns.solve(dp, u0="stokes").converged
+        narrowed(ns)
+        out[stall] = ns.newton_step(dp, 20)
+        ns.destroy()
+    assert not out[0].converged and out[0].newton_iterations == 20 and out[0].residual > 1e-2
+    assert not out[4].converged and 4 < out[4].newton_iterations <= 8 and out[4].residual > 1e-2
+
+
+def test_continuation_after_a_geometry_move_climbs_from_a_lower_drop_on_the_new_geometry(asymmetric):
+    """After the move of the stall test the warm start fails at the target. Halving the Δp step
+    towards the old state's drop (the target itself) cannot lower the Reynolds number, and did
+    not converge in 6 halvings (140 Newton iterations, measured before the change); the halvings
+    now run from 0 on the new geometry, the old state scaled as the start. The solve converges to
+    the solution of a cold start on that geometry, in fewer Newton iterations than that."""
+    ns = channel(asymmetric)
+    dp = 600.0 / ns.stokes(1.0).Q_out
+    assert ns.solve(dp, u0="stokes").converged
+    narrowed(ns)
+    f = ns.solve(dp)
+    cold = channel(asymmetric)
+    narrowed(cold)
+    c = cold.solve(dp, u0="stokes")
+    assert f.converged and c.converged and f.dp == dp
+    assert f.continuation_steps >= 2  # the direct attempt failed
+    assert f.Q_out == pytest.approx(c.Q_out, rel=1e-9)
+    assert f.newton_iterations < c.newton_iterations  # measured 16 against 32
+    # the coupled fluid's fallback: its inexact Newton run from the old state failed, so the
+    # solve skips the same run at the target (direct=False) and takes the halved step at once
+    again = channel(asymmetric)
+    assert again.solve(dp, u0="stokes").converged
+    narrowed(again)
+    start = again.state()
+    g = again.newton_step(dp, 1, scale=True, until=1e-2)
+    assert not g.converged and g.residual > 1e-2
+    again.restore(start)
+    h = again.solve(dp, direct=False)
+    assert h.converged and h.Q_out == pytest.approx(f.Q_out, rel=1e-12)
+    assert h.newton_iterations == f.newton_iterations - g.newton_iterations  # measured 10 = 16 - 6
+    for s in (ns, cold, again):
+        s.destroy()
+
+
 def test_pseudo_transient_continuation_reaches_the_steady_state_the_continuation_misses(asymmetric):
     """Where continuation in Δp gives up (3 Newton iterations per step, 2 halvings, Re ~ 300 from
     Stokes), `NSOptions.ptc_steps` marches in pseudo-time from the last converged state to the
@@ -366,6 +423,26 @@ def test_march_fallback_reaches_the_steady_state_the_continuation_misses(asymmet
         s.destroy()
 
 
+def test_march_retries_a_failing_time_step_with_half_of_it(asymmetric):
+    """From rest at Re ~ 300 with 3 Newton iterations per step, a time step of 0.01 s fails (its
+    Newton iteration does not reach the step tolerance). Without retries the march ends there with
+    nothing marched; with one halving allowed each step is taken at 0.005 s (the full step tried
+    first each time, as the step doubles back towards dt), the times add up, and the steady
+    residual falls."""
+    out = {}
+    for retries in (0, 1):
+        ns = channel(asymmetric, max_it=3, march_retries=retries)
+        dp = 300.0 / ns.stokes(1.0).Q_out
+        ns.reset()
+        out[retries] = ns.march(dp, 1e-2, 4)
+        ns.destroy()
+    assert out[0].failed and out[0].t.size == 0
+    m = out[1]
+    assert not m.failed and np.allclose(m.t, [0.005, 0.01, 0.015, 0.02], rtol=1e-12)
+    assert np.all(m.newton_iterations > 3)  # the failed full step's iterations count too
+    assert np.all(np.diff(m.residual) < 0)
+
+
 def startup_flux(t: float, dp: float, L: float, H: float, nu: float, eta: float) -> float:
     """Flux per unit depth of plane Poiseuille flow started from rest at t = 0 (pressure gradient
     G = dp/L switched on): ``Q = G H³/(12 eta) - Σ_{n odd} 8 G H³/(eta π⁴ n⁴) exp(-n² π² nu t/H²)``
@@ -409,11 +486,17 @@ def test_march_settles_on_the_steady_solution_of_a_deformed_channel(asymmetric):
     assert q.converged
     ns = channel(asymmetric)
     ns.stokes(dp)
-    m = ns.march(dp, 0.5, 400)
-    assert m.steady and not m.failed and m.t.size < 400
+    m = ns.march(dp, 0.5, 400, window=10)  # the plateau test does not stop a settling march
+    assert m.steady and not m.failed and not m.plateau and m.t.size < 400
     assert np.all(np.diff(m.residual[-5:]) < 0)  # it settles, not oscillates
     assert m.Q_out[-1] == pytest.approx(q.Q_out, rel=1e-8)
     assert ns.solve(dp).newton_iterations == 0  # the accepted state is the warm start
+    # a march that does not get anywhere (steps of 1 ns, far below the flow's time scales) keeps
+    # its residual within 1e-6 of the start: the window stops it after 2 x 10 steps
+    ns.stokes(dp)
+    still = ns.march(dp, 1e-9, 100, window=10)
+    assert still.plateau and not still.steady and still.t.size == 20
+    assert still.residual.min() > 0.99 * still.residual.max()
     for s in (ref, ns):
         s.destroy()
 
