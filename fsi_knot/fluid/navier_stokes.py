@@ -520,14 +520,14 @@ class ChannelNavierStokes:
         not settled, maybe an unsteady one); None after a success."""
         self._load_state(base[0], base[1], target)
         left, settle, its_total, r = self.opt.march_steps, self.opt.march_settle, 0, math.inf
-        residuals, marched = [], 0.0
+        residuals, elapsed = [], 0.0
         self.unsettled = None
         while left > 0:
             m = self.march(target, self.opt.march_dt, left, until=settle, window=self.opt.march_window)
             left -= m.t.size
             its_total += int(m.newton_iterations.sum())
             residuals += m.residual.tolist()
-            marched += float(m.t[-1]) if m.t.size else 0.0
+            elapsed += float(m.t[-1]) if m.t.size else 0.0
             if m.failed or m.plateau or m.t.size == 0 or not m.residual[-1] <= settle:
                 break
             marched = self.w.x.array.copy()
@@ -541,7 +541,7 @@ class ChannelNavierStokes:
             settle *= 0.25
         if residuals:
             late = residuals[len(residuals) // 2 :]
-            self.unsettled = (target, marched, min(late), max(late))
+            self.unsettled = (target, elapsed, min(late), max(late))
         return r, its_total
 
     def _nearest(self, dp: float, starts, scale: bool):

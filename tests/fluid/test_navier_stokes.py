@@ -419,7 +419,12 @@ def test_march_fallback_reaches_the_steady_state_the_continuation_misses(asymmet
     assert not g.converged
     drop, t, lo, hi = short.unsettled
     assert drop == dp and t == pytest.approx(3 * 5e-4) and short.opt.rtol < lo <= hi
-    for s in (ref, ns, short):
+    # Newton tried after every step (settle 1.0) and failing (3 iterations): the march goes on in
+    # rounds, and the time it reports is that of all of them (4 steps)
+    rounds = channel(asymmetric, max_it=3, max_halvings=2, march_steps=4, march_dt=5e-4, march_settle=1.0)
+    assert not rounds.solve(dp, u0="stokes").converged
+    assert rounds.unsettled[1] == pytest.approx(4 * 5e-4)
+    for s in (ref, ns, short, rounds):
         s.destroy()
 
 
