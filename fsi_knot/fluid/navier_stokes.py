@@ -476,7 +476,7 @@ class ChannelNavierStokes:
             if not math.isfinite(r) or r > self.opt.divergence * max(r0, 1.0):
                 break
             k = self.opt.stall
-            if k and its >= k and r > tol and not min(history[-k:]) < 0.5 * min(history[:-k]):
+            if k and its >= k and not min(history[-k:]) < 0.5 * min(history[:-k]):
                 break
         log.debug("Newton at dp = %.6g Pa: %d iterations, residual %.3e -> %.3e", dp, its, r0, r)
         return r, its
@@ -626,12 +626,10 @@ class ChannelNavierStokes:
         its_total, steps, halvings = 0, 0, 0
         target, step = dp, dp - anchor
         trial = dp
-        if not direct:
-            halvings, step = 1, 0.5 * (dp - anchor)
-            trial = anchor + step
-            self._load_state(base[0], base[1], trial)
+        skip = not direct  # the caller's run at the target failed: go straight to the halved step
         while True:
-            r, its = self._newton_run(trial, self.opt.max_it)
+            r, its = (math.inf, 0) if skip else self._newton_run(trial, self.opt.max_it)
+            skip = False
             its_total += its
             if r <= self.opt.rtol:
                 steps += 1
@@ -642,8 +640,9 @@ class ChannelNavierStokes:
                 step = min(2.0 * step, target - trial) if step > 0 else max(2.0 * step, target - trial)
             else:
                 halvings += 1
+                starts = (base,) if base is origin else (base, origin)
                 if halvings > self.opt.max_halvings and self.opt.ptc_steps > 0:
-                    start = self._nearest(target, (base, origin), scale=False)
+                    start = self._nearest(target, starts, scale=False)
                     self._load_state(start[0], start[1], start[0])
                     r, its = self._pseudo_transient(target)
                     its_total += its
@@ -652,7 +651,7 @@ class ChannelNavierStokes:
                         log.info("Navier-Stokes: dp = %g Pa reached by %d pseudo-time steps", dp, its)
                         return self._flow(dp, its_total, steps + 1, r, t0)
                 if halvings > self.opt.max_halvings and self.opt.march_steps > 0:
-                    r, its = self._march_to_steady(self._nearest(target, (base, origin), scale=True), target)
+                    r, its = self._march_to_steady(self._nearest(target, starts, scale=True), target)
                     its_total += its
                     if r <= self.opt.rtol:
                         return self._flow(dp, its_total, steps + 1, r, t0)
@@ -776,7 +775,7 @@ class ChannelNavierStokes:
                 if r_s <= self.opt.rtol or (until is not None and r_s <= until):
                     break
                 if window and len(hist) >= 2 * window:
-                    recent = [h_[3] for h_ in hist[-2 * window :]]
+                    recent = [row[3] for row in hist[-2 * window :]]
                     if not min(recent[window:]) < 0.8 * min(recent[:window]):
                         plateau = True
                         log.info("march at dp = %g Pa: residual plateau at %.2e after %d steps", dp, r_s, k + 1)
