@@ -16,6 +16,7 @@ the flow and every channel's Newton residual have converged together (``docs/mod
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Protocol
 
 import numpy as np
@@ -61,6 +62,10 @@ class Fluid(Protocol):
         """Set the accuracy of the next (inexact) response from the coupling residual; 1 starts a
         point coarse (a linear fluid responds exactly: nothing to set)."""
 
+    def persist(self, full: bool) -> None:
+        """Whether the next responses may use the fluid's costly fallbacks (``full``) or should
+        fail fast, so that the junction's pressure sub-steps take over (a linear fluid has none)."""
+
     def load(self, net: PortPressures):
         """Transmural load q = p_upper - p_lower (Pa) on the window for the network's port pressures."""
 
@@ -101,6 +106,9 @@ class _Linear:
         return True
 
     def tighten(self, coupling_residual: float) -> None:
+        pass
+
+    def persist(self, full: bool) -> None:
         pass
 
     def load_with(self, net: PortPressures, fields: dict):
@@ -210,8 +218,13 @@ class NavierStokesFluid(StokesFluid):
     # and pseudo-transient continuation where a channel's continuation in Δp gives up: on the
     # membrane of the conforming 25 kPa point the lower channel's branch ends (a bifurcation, not
     # a fold), and pseudo-time steps find a steady state beyond it (docs/models.md, "Navier–Stokes");
-    # where they do not, the physical transient (`march`) from the last converged state
-    ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150)
+    # where they do not, the physical transient (`march`) from the last converged state, whose
+    # failed time steps are not retried with shorter ones (measured on the conforming 40 kPa
+    # point, level 0: the same failure in 344 s instead of 1338 s; docs/models.md, "Cost of a
+    # failure")
+    ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150, march_retries=0)
+    # the options of a response that fails fast (`persist(False)`): continuation in Δp only
+    fast_options = dataclasses.replace(ns_options, ptc_steps=0, march_steps=0)
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
         super().__init__(scene, geom, comm)
@@ -341,6 +354,17 @@ class NavierStokesFluid(StokesFluid):
             f"; its transient did not settle in {u[1] * 1e3:.3g} ms (steady residual {u[2]:.1e} to {u[3]:.1e} "
             "over the second half: the flow may be unsteady there)"
         )
+
+    def persist(self, full: bool) -> None:
+        """Pseudo-time steps and the march where a channel's continuation in Δp fails (``full``),
+        or continuation only. A point's first attempt fails fast: where it jumps far from the
+        last converged point (10 -> 40 kPa on the ladder), the fallbacks spent minutes on the
+        channel geometries of its first coupling iterates, and the junction's pressure sub-steps,
+        which take over after a failure, got the rectangular 40 kPa point at level 0 through in 330 s
+        instead of 1557 s (docs/models.md, "Cost of a failure")."""
+        opts = self.ns_options if full else self.fast_options
+        for cs in self.solvers.values():
+            cs.opt = opts
 
     def tighten(self, coupling_residual: float) -> None:
         """Set the inexactness of the next response from the coupling residual (Eisenstat-Walker

@@ -276,12 +276,16 @@ class CoupledJunction:
         A point that fails from the predictor is retried by continuation: ``4**k`` pressure
         sub-steps (k = 1..numerics.substeps, geometric in |dp|) from the nearest converged point of
         the same sign, each sub-step warm-starting the next. The result says how many it took.
+        Where sub-steps can follow, the first attempt fails fast: no costly fluid fallbacks
+        (`Fluid.persist`) and no halved coupling steps (`CouplingOptions.retreats`); the sub-steps
+        have both (docs/models.md, "Cost of a failure").
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
-        first = self._solve_point(dp, callback)
-        if first.converged or dp == 0 or self.scene.numerics.substeps == 0:
+        retry = dp != 0 and self.scene.numerics.substeps > 0
+        first = self._solve_point(dp, callback, full=not retry)
+        if first.converged or not retry:
             return first
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
         a = max(done, default=0.0)
@@ -297,7 +301,7 @@ class CoupledJunction:
             for stage in stages[:-1]:
                 r = self._solve_point(float(stage))
                 if not r.converged:
-                    notes.append(f"{n} sub-steps failed at {stage:.4g} Pa")
+                    notes.append(f"{n} sub-steps failed at {stage:.4g} Pa ({r.message})")
                     break
             else:
                 r = self._solve_point(dp, callback)
@@ -312,9 +316,12 @@ class CoupledJunction:
         first.wall_time = time.perf_counter() - t0
         return first
 
-    def _solve_point(self, dp: float, callback=None) -> PointResult:
-        """One attempt at ``dp`` from the predictor."""
+    def _solve_point(self, dp: float, callback=None, full: bool = True) -> PointResult:
+        """One attempt at ``dp`` from the predictor; ``full = False`` fails fast (no costly fluid
+        fallbacks, no halved coupling steps)."""
         t0 = time.perf_counter()
+        self.fluid.persist(full)
+        options = self.options if full else dataclasses.replace(self.options, retreats=0)
         out = PointResult(dp=float(dp))
         if dp != 0 and np.sign(dp) != self._sign:
             if self._sign != 0:  # the other direction's secant history points the wrong way
@@ -328,7 +335,7 @@ class CoupledJunction:
                 lambda x: self._evaluate(dp, x),
                 x0,
                 self.accelerator,
-                self.options,
+                options,
                 bounds=self.bounds,
                 x_scale=scale,
                 callback=callback,
@@ -398,6 +405,7 @@ class CoupledJunction:
         linear fluid)."""
         self.zeta.x.array[:] = 0.0
         self.fluid.set_deflection(self.zeta)
+        self.fluid.persist(True)
         tol = self.options.tol if tol is None else float(tol)
         for _ in range(max_iterations):
             self.fluid.tighten(tol)

@@ -312,6 +312,63 @@ def test_failed_point_is_retried_by_pressure_substeps():
     assert not off.converged and off.substeps == 0
 
 
+def _failing_from_the_second_iterate(j, at=40e3, fast_only=False, repeat=False):
+    """Make ``j``'s map raise a fluid failure at its second evaluation at ``at`` Pa (``repeat``:
+    and at every later one there), if ``fast_only`` only where the fluid was told to fail fast;
+    returns the list of (dp, deflection) it was evaluated at and that of the ``persist`` calls."""
+    from fsi_knot.core.errors import FluidSolverError
+
+    calls, persisted, evaluate = [], [], j._evaluate
+    j.fluid.persist = persisted.append
+
+    def spy(dp, x):
+        calls.append((dp, x.copy()))
+        n = sum(c[0] == at for c in calls)
+        if dp == at and (n == 2 or (repeat and n > 2)) and (not fast_only or persisted[-1:] == [False]):
+            raise FluidSolverError("lower channel: no steady state on this iterate (injected)")
+        return evaluate(dp, x)
+
+    j._evaluate = spy
+    return calls, persisted
+
+
+def test_a_first_attempt_fails_fast_and_the_substeps_persist():
+    """The first attempt at a point that sub-steps can follow stops at the first failure of its
+    map (no halved coupling step), with the fluid told to skip its costly fallbacks; the
+    sub-steps run with both. Without sub-steps the only attempt persists and halves the step."""
+    j = CoupledJunction(scene())
+    assert j.solve(10e3).converged
+    calls, persisted = _failing_from_the_second_iterate(j, fast_only=True)
+    r = j.solve(40e3)
+    assert r.converged and r.substeps == 3 and "injected" in r.message, r.message
+    assert persisted == [False] + [True] * 4  # the first attempt, 3 sub-steps, the final point
+    second = [i for i, c in enumerate(calls) if c[0] == 40e3][1]
+    assert calls[second + 1][0] < 40e3  # no retreat: the next evaluation is the first sub-step's
+
+    j = CoupledJunction(scene(substeps=0))
+    assert j.solve(10e3).converged
+    calls, persisted = _failing_from_the_second_iterate(j)
+    r = j.solve(40e3)
+    assert persisted == [True]
+    at = [x for dp, x in calls if dp == 40e3]
+    assert r.converged and "1 coupling step(s) halved" in r.message, r.message
+    np.testing.assert_allclose(at[2], 0.5 * (at[0] + at[1]))  # half-way back to the first iterate
+
+
+def test_a_failed_substep_says_why():
+    """The reason a sub-step failed is in the point's message (after a fast first attempt, the
+    persistent sub-step is the one whose fluid fallbacks ran and can tell why)."""
+    j = CoupledJunction(scene())
+    assert j.solve(10e3).converged
+    first_stage = float(np.geomspace(10e3, 40e3, 5)[1])
+    _failing_from_the_second_iterate(j)  # the first attempt at 40 kPa fails
+    _failing_from_the_second_iterate(j, at=first_stage, repeat=True)  # and so does the first sub-step
+    r = j.solve(40e3)
+    assert not r.converged
+    assert f"4 sub-steps failed at {first_stage:.4g} Pa (evaluation failed after 2 halvings" in r.message, r.message
+    assert "injected" in r.message.split("retries:")[1], r.message
+
+
 def test_sweep_through_zero_starts_the_new_direction_afresh():
     """After reverse-flow points, the first forward point must not inherit their IQN-ILS secant
     history (it points the wrong way): it converges like a cold start, without sub-steps."""
