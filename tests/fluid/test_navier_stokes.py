@@ -248,7 +248,10 @@ def test_backflow_term_is_inactive_without_backflow(asymmetric):
         assert f.converged and f.backflow_work == 0.0
         out.append(f.Q_out)
         ns.destroy()
-    assert out[1] == pytest.approx(out[0], rel=1e-12)
+    # the same discrete problem, but another generated kernel (its operations in another order):
+    # the two Newton solves agree to their tolerance (rtol 1e-10 on the residual), not to rounding
+    # (7.5e-11 apart on one machine, closer on another)
+    assert out[1] == pytest.approx(out[0], rel=1e-9)
 
 
 def test_backflow_term_acts_on_the_downstream_port_in_either_direction():
