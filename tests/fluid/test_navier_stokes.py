@@ -309,9 +309,11 @@ def test_newton_steps_warm_start_and_continuation(asymmetric):
     assert g.newton_iterations == 1 and g.residual < 0.1 * before and not g.converged
     h = ns.solve(dp)  # warm start
     assert h.converged and h.newton_iterations <= 4 and h.Q_out < ref
-    # continuation: from Stokes at Re ~ 1000 with at most 5 iterations per Δp step (measured: 6
-    # accepted steps, 52 iterations; with the default 20, one step of 8 iterations)
-    ns2 = channel(asymmetric, max_it=5)
+    # continuation: from Stokes at Re ~ 1000 with at most 6 iterations per Δp step (measured: 3
+    # failed and 4 accepted steps, 37 iterations; with the default 20, one step of 8 iterations).
+    # With 5 the continuation used all 6 halvings and a step ended at 1.6e-10 against rtol 1e-10,
+    # so one more failed step (seen once, in a parallel test run) made it give up
+    ns2 = channel(asymmetric, max_it=6)
     k = ns2.solve(10 * dp, u0="stokes")
     assert k.converged and k.continuation_steps > 1 and k.dp == 10 * dp
     ns3 = channel(asymmetric, max_it=3, max_halvings=2)
