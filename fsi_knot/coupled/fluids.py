@@ -223,8 +223,6 @@ class NavierStokesFluid(StokesFluid):
     # point, level 0: the same failure in 344 s instead of 1338 s; docs/models.md, "Cost of a
     # failure")
     ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150, march_retries=0)
-    # the options of a response that fails fast (`persist(False)`): continuation in Δp only
-    fast_options = dataclasses.replace(ns_options, ptc_steps=0, march_steps=0)
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
         super().__init__(scene, geom, comm)
@@ -362,7 +360,7 @@ class NavierStokesFluid(StokesFluid):
         channel geometries of its first coupling iterates, and the junction's pressure sub-steps,
         which take over after a failure, got the rectangular 40 kPa point at level 0 through in 330 s
         instead of 1557 s (docs/models.md, "Cost of a failure")."""
-        opts = self.ns_options if full else self.fast_options
+        opts = self.ns_options if full else dataclasses.replace(self.ns_options, ptc_steps=0, march_steps=0)
         for cs in self.solvers.values():
             cs.opt = opts
 
