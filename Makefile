@@ -38,7 +38,7 @@ help:
 	@echo "make soft-membrane  the soft membrane (E = 0.2 MPa): lubrication L0/L1, Stokes L0/L1 -> results/soft_membrane.*"
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
-	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (hours; resumable) -> results/tradeoff_ns_l2.h5"
+	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (2 ranks, 18 GB; hours; resumable) -> results/tradeoff_ns_l2.h5"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
 	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 9.8 GB, ~1.5 h) -> results/ns_level2.h5"
@@ -149,8 +149,9 @@ inertia-l1: setup
 
 tradeoff-ns-l2: setup
 	@mkdir -p $(RESULTS)
-	@# one process (9.8 GB at level 2); hours: resume it with RESUME=1 until done
-	$(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
+	@# one junction per rank: 18.3 GB at the peak on 2 ranks (NP=1: one process, 9.8 GB, the two
+	@# runs one after the other); hours: resume it with RESUME=1 until done
+	$(MPIRUN) $(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
 
 ns-level2: setup
