@@ -270,7 +270,7 @@ class CoupledJunction:
         # linear in s = |dp|^(1/3) (the tension-dominated scaling zeta ~ dp^(1/3))
         return self.bounds.project(z1 + (z1 - z2) / (s1 - s2) * (s - s1))
 
-    def solve(self, dp: float, callback=None) -> PointResult:
+    def solve(self, dp: float, callback=None, checkpoint=None) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
 
         A point that fails from the predictor is retried by continuation: ``4**k`` pressure
@@ -279,12 +279,16 @@ class CoupledJunction:
         Where sub-steps can follow, the first attempt fails fast: no costly fluid fallbacks
         (`Fluid.persist`) and no halved coupling steps (`CouplingOptions.retreats`); the sub-steps
         have both (docs/models.md, "Cost of a failure").
+
+        ``checkpoint(points)``, if given, is called after every converged attempt, sub-steps
+        included, with the predictor's converged states [(dp, deflection dofs), ...] (what `seed`
+        takes): a point killed after some sub-steps resumes from the last of them.
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
         retry = dp != 0 and self.scene.numerics.substeps > 0
-        first = self._solve_point(dp, callback, full=not retry)
+        first = self._solve_point(dp, callback, full=not retry, checkpoint=checkpoint)
         if first.converged or not retry:
             return first
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
@@ -299,12 +303,12 @@ class CoupledJunction:
             self.accelerator = make_accelerator(self.options)  # drop the failed attempt's history
             log.info("dp = %g Pa: retrying with %d pressure sub-steps from %g Pa", dp, n, a * np.sign(dp))
             for stage in stages[:-1]:
-                r = self._solve_point(float(stage))
+                r = self._solve_point(float(stage), checkpoint=checkpoint)
                 if not r.converged:
                     notes.append(f"{n} sub-steps failed at {stage:.4g} Pa ({r.message})")
                     break
             else:
-                r = self._solve_point(dp, callback)
+                r = self._solve_point(dp, callback, checkpoint=checkpoint)
                 if r.converged:
                     r.substeps = n - 1
                     r.message = f"converged after {n - 1} pressure sub-steps (first attempt: {first.message})"
@@ -316,9 +320,9 @@ class CoupledJunction:
         first.wall_time = time.perf_counter() - t0
         return first
 
-    def _solve_point(self, dp: float, callback=None, full: bool = True) -> PointResult:
+    def _solve_point(self, dp: float, callback=None, full: bool = True, checkpoint=None) -> PointResult:
         """One attempt at ``dp`` from the predictor; ``full = False`` fails fast (no costly fluid
-        fallbacks, no halved coupling steps)."""
+        fallbacks, no halved coupling steps); ``checkpoint`` as in `solve`."""
         t0 = time.perf_counter()
         self.fluid.persist(full)
         options = self.options if full else dataclasses.replace(self.options, retreats=0)
@@ -364,6 +368,8 @@ class CoupledJunction:
         if out.converged:
             self._converged.append((float(dp), fp.x.copy()))
             self._converged = self._converged[-4:]
+            if checkpoint is not None:
+                checkpoint(list(self._converged))
         else:
             log.warning("dp = %g Pa: coupling %s", dp, out.message)
             self._reset_membrane()

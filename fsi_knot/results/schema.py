@@ -10,6 +10,7 @@ dtypes and units from here, and nothing else in the package spells them::
         reduced/dp, reduced/Q                     the reduced model of the same scene
         history/pNNNN/<column> for HISTORY_COLUMNS  per-point coupling history
         fields/points, fields/cells, fields/<name> for FIELD_COLUMNS  membrane maps per point
+        checkpoint/dp, checkpoint/zeta_dofs       the predictor's last converged states (resume)
     /calibration/<scene_id>/<knot>/<tail>/<method>/  fits of the reduced model (CALIBRATION_*)
     /tradeoff/<shape>/                  the speed/accuracy analysis of a trade-off study
 
@@ -99,9 +100,16 @@ HISTORY_NAMES = tuple(c.name for c in HISTORY_COLUMNS)
 FIELD_COLUMNS = (
     ("zeta", "m", "deflection at the P1 vertices"),
     ("q", "Pa", "transmural load at the P1 vertices"),
-    ("zeta_dofs", "m", "deflection at the membrane's P2 dofs (seeds a resumed run)"),
+    ("zeta_dofs", "m", "deflection at the membrane's P2 dofs"),
 )
 FIELD_MESH = (("points", "m", "vertex coordinates (x, z)"), ("cells", "1", "triangles (vertex indices)"))
+#: the junction's last converged states, pressure sub-steps of the point in flight included,
+#: rewritten after each: what a resumed run seeds its predictor from, with or without fields
+CHECKPOINT_GROUP = "checkpoint"
+CHECKPOINT_COLUMNS = (
+    ("dp", "Pa", "applied pressure of each state"),
+    ("zeta_dofs", "m", "deflection at the membrane's P2 dofs, one row per state"),
+)
 
 #: attributes of a run group
 RUN_ATTRS = {

@@ -183,7 +183,8 @@ class RunWriter:
     """The run group ``run`` (a `schema.run_path`) of the results file ``target``.
 
     `start` creates or reopens the group, `append` adds one point (its columns, coupling history
-    and membrane maps), `finish` marks it done. A point counts once ``n_done`` is raised, which
+    and membrane maps), `checkpoint` keeps the junction's last converged states (`seeds` reads
+    them back), `finish` marks it done. A point counts once ``n_done`` is raised, which
     `append` does last; `start` drops anything written past ``n_done`` (a point interrupted while
     being written). ``target`` is a path (opened and closed by every call: what a study does) or
     an open, writable `h5py.File` (many small runs at once).
@@ -255,10 +256,45 @@ class RunWriter:
                     del g["history"][k]
         return n
 
+    def checkpoint(self, states: Iterable[tuple[float, np.ndarray]]) -> None:
+        """Replace the run's checkpoint with ``states`` = [(dp, deflection dofs), ...], the
+        junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``)."""
+        states = list(states)
+        if not states:
+            return
+        dp = np.array([d for d, _ in states], float)
+        z = np.stack([np.asarray(z, float) for _, z in states])
+        with self._open() as f:
+            c = f[self.run].require_group(S.CHECKPOINT_GROUP)
+            # resized and written in place: a deleted and re-created dataset leaves much of its
+            # old space unused in the file (measured: 19 kB a rewrite of 4 x 5000 values)
+            for (name, unit, _), d in zip(S.CHECKPOINT_COLUMNS, (dp, z)):
+                ds = c.get(name)
+                if ds is None or ds.shape[1:] != d.shape[1:]:
+                    if ds is not None:
+                        del c[name]
+                    ds = c.create_dataset(
+                        name,
+                        shape=(0, *d.shape[1:]),
+                        maxshape=(None, *d.shape[1:]),
+                        dtype=np.float64,
+                        chunks=(4, *d.shape[1:]),
+                        fletcher32=True,
+                    )
+                    ds.attrs["units"] = unit
+                ds.resize(d.shape)
+                ds[...] = d
+
     def seeds(self, count: int = 4) -> list[tuple[float, np.ndarray]]:
-        """(dp, deflection dofs) of the last ``count`` converged stored points (to restart a predictor)."""
+        """(dp, deflection dofs) of the last ``count`` converged states to restart a predictor: the
+        run's checkpoint (which may hold sub-steps of a point killed in flight), or in a file
+        without one the last converged stored points with fields."""
         with self._open() as f:
             g = f[self.run]
+            c = g.get(S.CHECKPOINT_GROUP)
+            if isinstance(c, h5py.Group) and "dp" in c and "zeta_dofs" in c:
+                dp, z = np.asarray(c["dp"]), np.asarray(c["zeta_dofs"])
+                return [(float(d), z[i]) for i, d in enumerate(dp)][-count:]
             n = int(g.attrs.get("n_done", 0))
             if not n or "fields" not in g:
                 return []

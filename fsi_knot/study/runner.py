@@ -1,8 +1,9 @@
 """Running a study: every run of a `Study`, point by point, into one results file.
 
 Each run goes through a `fsi_knot.results.writer.RunWriter`: a killed study loses at most the
-point in flight, and ``--resume`` continues without duplicating points (the deflections of the
-last converged points are stored, so the predictor restarts where it stopped). Under MPI the runs
+point in flight, and ``--resume`` continues without duplicating points (the junction's last
+converged states, pressure sub-steps of the point in flight included, are checkpointed, so the
+predictor restarts where it stopped). Under MPI the runs
 are shared out across ranks (`fsi_knot.study.scheduler`). Progress is shown on rank 0 (tqdm) and
 logged; every point is checked against the models' assumptions and the warnings are stored.
 """
@@ -125,7 +126,11 @@ def run_coupled(
         done = 0
         for i in range(n0, len(spec.dp)):
             dp = float(spec.dp[i])
-            r = junction.solve(dp, callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None)
+            r = junction.solve(
+                dp,
+                callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None,
+                checkpoint=w.checkpoint if root else None,
+            )
             columns, new = checks.check(r)
             for msg in new:
                 log.warning("%s: %s", spec.path, msg)

@@ -369,6 +369,34 @@ def test_a_failed_substep_says_why():
     assert "injected" in r.message.split("retries:")[1], r.message
 
 
+def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_last():
+    """Every converged attempt, sub-steps included, reaches ``checkpoint``; a junction seeded
+    from the checkpoint taken after the second sub-step anchors its own sub-steps there (the
+    point killed in flight resumes from 20 kPa, not from 10 kPa) and reaches the same point."""
+    j = CoupledJunction(scene())
+    saved = []
+    assert j.solve(10e3, checkpoint=saved.append).converged
+    assert [d for d, _ in saved[-1]] == [10e3]
+    _failing_from_the_second_iterate(j)
+    done = j.solve(40e3, checkpoint=saved.append)
+    stages = np.geomspace(10e3, 40e3, 5)[1:]
+    assert done.converged and done.substeps == 3
+    # after 10 kPa: one state per converged attempt, each appended (at most 4 kept)
+    assert [d for d, _ in saved[-1]] == pytest.approx([*stages[:3], 40e3])
+    assert [len(s) for s in saved] == [1, 2, 3, 4, 4]
+    after_two = saved[2]  # 10 kPa and the first two sub-steps (14.1, 20 kPa)
+    assert after_two[-1][0] == pytest.approx(stages[1])
+
+    resumed = CoupledJunction(scene())
+    resumed.seed(after_two)
+    evaluated, _ = _failing_from_the_second_iterate(resumed)
+    r = resumed.solve(40e3)
+    assert r.converged and r.substeps == 3, r.message
+    first_substep = next(dp for dp, _ in evaluated if dp != 40e3)
+    assert first_substep == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # anchored at 20 kPa
+    assert r.Q == pytest.approx(done.Q, rel=1e-5)  # the same point within the coupling tolerance
+
+
 def test_sweep_through_zero_starts_the_new_direction_afresh():
     """After reverse-flow points, the first forward point must not inherit their IQN-ILS secant
     history (it points the wrong way): it converges like a cold start, without sub-steps."""

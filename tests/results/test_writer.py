@@ -1,9 +1,9 @@
-"""The results writer: moving runs between files (the MPI part files of a study)."""
+"""The results writer: moving runs between files (the MPI part files of a study), checkpoints."""
 
 import h5py
 import numpy as np
 
-from fsi_knot.results.writer import checksummed, h5_open, merge_runs
+from fsi_knot.results.writer import RunWriter, checksummed, create_store, h5_open, merge_runs
 
 
 def test_merge_copies_runs_with_many_attributes_exactly(tmp_path):
@@ -38,3 +38,34 @@ def test_merge_copies_runs_with_many_attributes_exactly(tmp_path):
         assert np.array_equal(g["history/p0000/residual"][()], [1.0, 1e-7])
         assert g["fidelity_name"][()] == b"stokes"
         assert f.attrs["study"] == "x"
+
+
+def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_place(tmp_path):
+    """A run stored without membrane maps still restarts its predictor: `seeds` returns the last
+    checkpointed states (sub-steps of a point not stored included), in order, as written; the
+    checkpoint is rewritten in place, so a long sweep does not grow the file by a copy per point;
+    a checkpoint with another number of dofs replaces the old one."""
+    path = tmp_path / "r.h5"
+    create_store(path, {"study": "", "study_name": "t"})
+    w = RunWriter(path, "runs/s/k12/stokes_L0")
+    w.start({"scene": "", "fidelity": "stokes", "level": 0, "knot": "[12]", "n_points": 9})
+    assert w.seeds() == []  # nothing converged yet
+    rng = np.random.default_rng(0)
+    states = [(1e3 * (k + 1), rng.standard_normal(5000)) for k in range(6)]
+    w.append({"dp": 1e3, "Q": 1e-11, "converged": True})
+    w.checkpoint(states[:1])
+    w.checkpoint(states[:3])
+    size = path.stat().st_size
+    for k in range(4, 7):  # three more points' states, at most 4 kept
+        w.checkpoint(states[k - 4 : k])
+    assert path.stat().st_size <= size + 4096
+    seeds = w.seeds()
+    assert [d for d, _ in seeds] == [3e3, 4e3, 5e3, 6e3]
+    for (d, z), (d0, z0) in zip(seeds, states[2:6]):
+        assert d == d0 and np.array_equal(z, z0)
+    assert [d for d, _ in w.seeds(count=2)] == [5e3, 6e3]
+    w.checkpoint([(7e3, np.ones(3))])
+    assert [(d, list(z)) for d, z in w.seeds()] == [(7e3, [1.0, 1.0, 1.0])]
+    with h5py.File(path, "r") as f:
+        c = f["runs/s/k12/stokes_L0/checkpoint"]
+        assert c["zeta_dofs"].fletcher32 and c["dp"].attrs["units"] == "Pa" and c["zeta_dofs"].attrs["units"] == "m"

@@ -168,6 +168,27 @@ def test_kill_and_resume_equals_uninterrupted(tmp_path):
     assert run_study(load_study(p), part, resume=True, progress=False) == {}
 
 
+@pytest.mark.fem
+@pytest.mark.parametrize("fields", [True, False])
+def test_every_run_checkpoints_its_converged_states(tmp_path, fields):
+    """The runner hands the junction's checkpoint to the writer: after a run, its `checkpoint`
+    holds the last converged states in solve order, the last one the stored point's deflection,
+    with or without the membrane maps (what `--resume` seeds the predictor from)."""
+    p = study_file(tmp_path, fidelities='["lubrication"]', points=3)
+    p.write_text(p.read_text().replace("levels = [0]", f"levels = [0]\nfields = {str(fields).lower()}"))
+    out = tmp_path / "r.h5"
+    run_study(load_study(p), out, progress=False)
+    with h5py.File(out, "r") as f:
+        for shape in ("conforming", "rectangular"):
+            g = f[f"runs/paper_{shape}/k12/lubrication_L0"]
+            c = g["checkpoint"]
+            np.testing.assert_array_equal(c["dp"][()], g["dp"][()])  # 0, 20, 40 kPa: all converged
+            assert c["zeta_dofs"].shape[0] == 3 and np.abs(c["zeta_dofs"][-1]).max() > 1e-6
+            assert ("fields" in g) == fields
+            if fields:
+                np.testing.assert_array_equal(c["zeta_dofs"][-1], g["fields/zeta_dofs"][-1])
+
+
 @pytest.mark.slow
 def test_mpi_study_equals_serial(tmp_path):
     serial, par = run_study_serial_and_mpi(study_file(tmp_path, points=5), tmp_path)
