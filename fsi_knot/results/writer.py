@@ -256,9 +256,10 @@ class RunWriter:
                     del g["history"][k]
         return n
 
-    def checkpoint(self, states: Iterable[tuple[float, np.ndarray]]) -> None:
+    def checkpoint(self, states: Iterable[tuple[float, np.ndarray]], point: int = -1, elapsed: float = 0.0) -> None:
         """Replace the run's checkpoint with ``states`` = [(dp, deflection dofs), ...], the
-        junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``)."""
+        junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``), taken while
+        solving point ``point`` after ``elapsed`` s of wall time on it (see `carried_time`)."""
         states = list(states)
         if not states:
             return
@@ -284,6 +285,16 @@ class RunWriter:
                     ds.attrs["units"] = unit
                 ds.resize(d.shape)
                 ds[...] = d
+            c.attrs["point"], c.attrs["elapsed"] = int(point), float(elapsed)
+
+    def carried_time(self, point: int) -> float:
+        """Wall time [s] already spent on point ``point`` before the study was killed: the
+        ``elapsed`` of a checkpoint taken while solving it (0 if there is none)."""
+        with self._open() as f:
+            c = f[self.run].get(S.CHECKPOINT_GROUP)
+            if not isinstance(c, h5py.Group) or int(c.attrs.get("point", -1)) != point:
+                return 0.0
+            return float(c.attrs.get("elapsed", 0.0))
 
     def seeds(self, count: int = 4) -> list[tuple[float, np.ndarray]]:
         """(dp, deflection dofs) of the last ``count`` converged states to restart a predictor: the

@@ -126,11 +126,21 @@ def run_coupled(
         done = 0
         for i in range(n0, len(spec.dp)):
             dp = float(spec.dp[i])
+            # a point resumed from a checkpoint counts the time spent on it before the kill
+            carried = w.carried_time(i) if root and i == n0 else 0.0
+            t0 = time.perf_counter()
+
+            def checkpoint(states, i=i, t0=t0, carried=carried):
+                w.checkpoint(states, point=i, elapsed=carried + time.perf_counter() - t0)
+
             r = junction.solve(
                 dp,
                 callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None,
-                checkpoint=w.checkpoint if root else None,
+                checkpoint=checkpoint if root else None,
             )
+            if carried:
+                r.wall_time += carried
+                r.message += f" (resumed from a checkpoint: wall time includes {carried:.0f} s before the interruption)"
             columns, new = checks.check(r)
             for msg in new:
                 log.warning("%s: %s", spec.path, msg)

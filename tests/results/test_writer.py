@@ -64,6 +64,9 @@ def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_p
     for (d, z), (d0, z0) in zip(seeds, states[2:6]):
         assert d == d0 and np.array_equal(z, z0)
     assert [d for d, _ in w.seeds(count=2)] == [5e3, 6e3]
+    assert w.carried_time(0) == 0.0  # a checkpoint without its point says nothing was carried
+    w.checkpoint(states[2:6], point=3, elapsed=12.5)
+    assert w.carried_time(3) == 12.5 and w.carried_time(4) == 0.0
     w.checkpoint([(7e3, np.ones(3))])
     assert [(d, list(z)) for d, z in w.seeds()] == [(7e3, [1.0, 1.0, 1.0])]
     with h5py.File(path, "r") as f:

@@ -189,6 +189,32 @@ def test_every_run_checkpoints_its_converged_states(tmp_path, fields):
                 np.testing.assert_array_equal(c["zeta_dofs"][-1], g["fields/zeta_dofs"][-1])
 
 
+@pytest.mark.fem
+def test_a_point_resumed_from_a_checkpoint_counts_the_time_before_the_kill(tmp_path):
+    """A study killed while solving its third point, with a checkpoint taken 100 s into it: the
+    resumed point's wall time includes those 100 s and its note says so; the points before it are
+    kept as they were."""
+    p = study_file(tmp_path, fidelities='["lubrication"]', points=3)
+    out = tmp_path / "r.h5"
+    run_study(load_study(p), out, progress=False)
+    before = runs_of(out)
+    with h5py.File(out, "a") as f:  # what a kill during point 2 leaves behind
+        for shape in ("conforming", "rectangular"):
+            g = f[f"runs/paper_{shape}/k12/lubrication_L0"]
+            g.attrs["n_done"], g.attrs["status"] = 2, "running"
+            g["checkpoint"].attrs["point"], g["checkpoint"].attrs["elapsed"] = 2, 100.0
+            g.attrs["notes"] = "{}"
+    run_study(load_study(p), out, resume=True, progress=False)
+    after = runs_of(out)
+    with h5py.File(out, "r") as f:
+        for name, b in before.items():
+            a = after[name]
+            assert a["_n"] == 3 and a["_status"] == "done"
+            np.testing.assert_array_equal(a["wall_time"][:2], b["wall_time"][:2])
+            assert 100.0 < a["wall_time"][2] < 100.0 + 10 * b["wall_time"][2] + 5
+            assert "includes 100 s before the interruption" in json.loads(f[name].attrs["notes"])["2"]
+
+
 @pytest.mark.slow
 def test_mpi_study_equals_serial(tmp_path):
     serial, par = run_study_serial_and_mpi(study_file(tmp_path, points=5), tmp_path)
