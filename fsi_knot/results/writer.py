@@ -176,6 +176,22 @@ def write_reduced_curve(group: h5py.Group, curve, network=None) -> None:
         write_dataset(group, "R_j", network.junction_resistances(curve.Q))
 
 
+def _extendable(group: h5py.Group, name: str, tail: tuple, dtype, unit: str, rows: int, **filters) -> h5py.Dataset:
+    """An empty checksummed dataset that grows along its first axis (rows of shape ``tail``),
+    chunked by ``rows`` rows, with its ``units`` attribute."""
+    ds = group.create_dataset(
+        name,
+        shape=(0, *tail),
+        maxshape=(None, *tail),
+        dtype=dtype,
+        chunks=(rows, *tail),
+        fletcher32=True,
+        **filters,
+    )
+    ds.attrs["units"] = unit
+    return ds
+
+
 # ------------------------------------------------------------------------------------------------
 # one run, point by point
 # ------------------------------------------------------------------------------------------------
@@ -214,10 +230,7 @@ class RunWriter:
             g.attrs["status"] = "running"
             for c in S.POINT_COLUMNS:
                 if c.name not in g:
-                    ds = g.create_dataset(
-                        c.name, shape=(0,), maxshape=(None,), dtype=c.dtype, chunks=(64,), fletcher32=True
-                    )
-                    ds.attrs["units"] = c.unit
+                    _extendable(g, c.name, (), c.dtype, c.unit, rows=64)
             if reduced_curve is not None:
                 write_reduced_curve(g.require_group(S.REDUCED_GROUP), reduced_curve)
             if fields_mesh is not None and "fields" not in g:
@@ -226,16 +239,7 @@ class RunWriter:
                 for (name, unit, _), data in zip(S.FIELD_MESH, (pts, cells)):
                     write_dataset(fg, name, data, unit)
                 for (name, unit, _), n in zip(S.FIELD_COLUMNS, (len(pts), len(pts), ndofs)):
-                    ds = fg.create_dataset(
-                        name,
-                        shape=(0, n),
-                        maxshape=(None, n),
-                        dtype=np.float64,
-                        chunks=(1, n),
-                        compression="gzip",
-                        fletcher32=True,
-                    )
-                    ds.attrs["units"] = unit
+                    _extendable(fg, name, (n,), np.float64, unit, rows=1, compression="gzip")
             set_attrs(g, extra or {})
             return self._truncate(g)
 
@@ -274,15 +278,7 @@ class RunWriter:
                 if ds is None or ds.shape[1:] != d.shape[1:]:
                     if ds is not None:
                         del c[name]
-                    ds = c.create_dataset(
-                        name,
-                        shape=(0, *d.shape[1:]),
-                        maxshape=(None, *d.shape[1:]),
-                        dtype=np.float64,
-                        chunks=(4, *d.shape[1:]),
-                        fletcher32=True,
-                    )
-                    ds.attrs["units"] = unit
+                    ds = _extendable(c, name, d.shape[1:], np.float64, unit, rows=4)
                 ds.resize(d.shape)
                 ds[...] = d
             c.attrs["point"], c.attrs["elapsed"] = int(point), float(elapsed)
