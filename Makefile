@@ -38,10 +38,10 @@ help:
 	@echo "make soft-membrane  the soft membrane (E = 0.2 MPa): lubrication L0/L1, Stokes L0/L1 -> results/soft_membrane.*"
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
-	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (2 ranks, 18 GB; hours; resumable) -> results/tradeoff_ns_l2.h5"
+	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (one process, 16.6 GB; hours; resumable) -> results/tradeoff_ns_l2.h5"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
-	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 9.8 GB, ~1.5 h) -> results/ns_level2.h5"
+	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 16.6 GB, ~1 h) -> results/ns_level2.h5"
 	@echo "make membrane-law   FvK vs neo-Hookean membrane, lubrication/Stokes L0, both scenes -> results/membrane_law.h5"
 	@echo "make walls          rigid vs compliant PDMS walls, lubrication/Stokes L0, both scenes -> results/walls.h5"
 	@echo "make knots          all 13 Table 1 knots: lubrication L0 direct, Stokes L0 direct (N <= 2), junction-law"
@@ -149,14 +149,14 @@ inertia-l1: setup
 
 tradeoff-ns-l2: setup
 	@mkdir -p $(RESULTS)
-	@# one junction per rank: 18.3 GB at the peak on 2 ranks (NP=1: one process, 9.8 GB, the two
-	@# runs one after the other); hours: resume it with RESUME=1 until done
-	$(MPIRUN) $(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
+	@# one process, the junctions one after the other: each channel keeps its LU factors at level 2
+	@# (16.6 GB at the peak; two junctions on two ranks would not fit); hours: resume it with RESUME=1
+	$(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
 
 ns-level2: setup
 	@mkdir -p $(RESULTS)
-	@# one process: each holds up to 9.8 GB at level 2
+	@# one process: it holds up to 16.6 GB at level 2 (both channels' LU factors kept)
 	$(FSI) study studies/ns_level2.toml -o $(RESULTS)/ns_level2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/inertia.py $(RESULTS)/ns_level2.h5 $(wildcard $(RESULTS)/tradeoff_quick.h5) $(wildcard $(RESULTS)/inertia_l1.h5) --plot $(RESULTS)/ns_level2.png
 

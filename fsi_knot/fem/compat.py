@@ -363,6 +363,10 @@ def mesh_from_arrays(comm, points, cells, cell_values=None, facets=None, facet_v
 
 
 # ---- nonlinear problems -----------------------------------------------------------------------
+#: kept-factor GMRES (`NewtonSystem`, ``refactor_after`` > 0) solves to this relative true residual
+KRYLOV_RTOL = 1e-10
+
+
 class NewtonSystem:
     """Newton's method for ``F(w; v) = 0`` with Dirichlet ``bcs``: the residual and the exact Jacobian
     ``J = dF/dw`` assembled into fixed PETSc objects, and one direct solver (MUMPS LU) that keeps
@@ -385,12 +389,20 @@ class NewtonSystem:
     its Schur complement). The residual of the restricted problem is ``F`` off the mode dofs plus
     the scalar ``z·F``.
 
+    **Kept factors** (``refactor_after`` > 0): a solve does not factorise the current Jacobian but runs
+    right-preconditioned GMRES on it with the LU factors of an earlier one (to ``|r| <= KRYLOV_RTOL
+    |rhs|``, the true residual); only when that takes more than ``refactor_after`` iterations are the
+    factors renewed (and the solve repeated with them). A Newton step on a slightly changed state
+    or geometry then costs a few triangular solves instead of a factorisation. The steps are those
+    of the exact Jacobian to ``KRYLOV_RTOL``, so Newton converges to the same solution, with
+    the same test of convergence. ``refactor_after`` = 0: one factorisation per step, a direct solve.
+
     ``F``: UFL residual form (linear in the test function), ``w``: the unknown Function it depends
     on, ``J``: Jacobian form (default: ``ufl.derivative(F, w)``, exact). ``prefix``: PETSc
     options prefix of the KSP (``-<prefix>ksp_...``/``-<prefix>pc_...`` tune it). Call `destroy`.
     """
 
-    def __init__(self, F, w, bcs, J=None, prefix: str = "newton_"):
+    def __init__(self, F, w, bcs, J=None, prefix: str = "newton_", refactor_after: int = 0):
         if J is None:
             J = ufl.derivative(F, w, ufl.TrialFunction(w.function_space))
         self.w, self.bcs = w, list(bcs)
@@ -401,13 +413,24 @@ class NewtonSystem:
         self.x = petsc_vec(w)
         self.ksp = PETSc.KSP().create(w.function_space.mesh.comm)
         self.ksp.setOperators(self.A)
-        self.ksp.setType("preonly")
+        self.refactor_after = int(refactor_after)
+        if self.refactor_after > 0:
+            self.ksp.setType("gmres")
+            self.ksp.setPCSide(PETSc.PC.Side.RIGHT)
+            self.ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+            self.ksp.setGMRESRestart(self.refactor_after)
+            self.ksp.setTolerances(rtol=KRYLOV_RTOL, atol=0.0, max_it=self.refactor_after)
+            self.ksp.setInitialGuessNonzero(False)
+        else:
+            self.ksp.setType("preonly")
         pc = self.ksp.getPC()
         pc.setType("lu")
         pc.setFactorSolverType("mumps")
         self.ksp.setOptionsPrefix(prefix)
         self.ksp.setFromOptions()
         self.factorizations = 0  # numeric factorisations (the symbolic one is done once)
+        self.krylov_iterations = 0  # GMRES iterations with kept factors (refactor_after > 0)
+        self._factored = False  # factors of some Jacobian are held
         self._mode = None  # (owned local dofs, global rows, z, work vectors)
 
     # ---- the constrained mode ------------------------------------------------------------------
@@ -483,7 +506,7 @@ class NewtonSystem:
             y.array[dofs] = 0.0
             self.A.zeroRowsColumns(rows, diag=1.0)  # A00 (the pattern is kept)
             self._solve(f0, self.dx)
-            self.ksp.solve(y, d2)  # the same factorisation
+            self._solve(y, d2, step=False)  # the same factorisation
             self._azz = azz
             da = (fz - yt.dot(self.dx)) / (azz - yt.dot(d2))
             self.dx.axpy(-da, d2)
@@ -497,13 +520,13 @@ class NewtonSystem:
         of a constrained mode): the sensitivity of that step to a change of the residual. ``rhs``
         is left unchanged."""
         if self._mode is None:
-            self.ksp.solve(rhs, out)
+            self._solve(rhs, out, step=False)
             return
         dofs, _, z, (_, yt, f0, d2) = self._mode
         rz = z.dot(rhs)
         rhs.copy(f0)
         f0.array[dofs] = 0.0
-        self.ksp.solve(f0, out)
+        self._solve(f0, out, step=False)
         da = (rz - yt.dot(out)) / (self._azz - yt.dot(d2))
         out.axpy(-da, d2)
         out.axpy(da, z)
@@ -514,10 +537,23 @@ class NewtonSystem:
         would not fit. `resolve` needs the factors of the last `step`: call it before this."""
         self.ksp.reset()
         self.ksp.setOperators(self.A)
+        self._factored = False
 
-    def _solve(self, rhs, out) -> None:
+    def _solve(self, rhs, out, step: bool = True) -> None:
+        """``A out = rhs``. Direct: a step's solve factorises A (``step``), later ones reuse it.
+        Kept factors: GMRES with them, renewed (A factorised, the solve repeated) when it fails."""
+        if self.refactor_after > 0 and self._factored:
+            self.ksp.getPC().setReusePreconditioner(True)
+            self.ksp.solve(rhs, out)
+            self.krylov_iterations += self.ksp.getIterationNumber()
+            if self.ksp.getConvergedReason() > 0:
+                return
+        if self.refactor_after > 0:
+            self.ksp.getPC().setReusePreconditioner(False)  # A changed since its factors: factorise it
         self.ksp.solve(rhs, out)
-        self.factorizations += 1
+        if step or self.refactor_after > 0:
+            self.factorizations += 1
+        self._factored = True
         if self.ksp.getConvergedReason() < 0:
             raise RuntimeError(f"Newton linear solve failed (reason {self.ksp.getConvergedReason()})")
 

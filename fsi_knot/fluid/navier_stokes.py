@@ -61,11 +61,18 @@ every odd power of ``Δp`` in ``Q_NS/Q_S - 1`` vanishes (the correction is ``c_2
 (with a developed inlet: its constraint moves to the other port when ``Δp`` changes sign).
 
 **Newton.** `solve` runs Newton's method on the exact Jacobian (UFL derivative) with MUMPS LU,
-whose symbolic factorisation is kept (the pattern never changes; each iteration costs one
-assembly and one numeric factorisation). Above `stokes.DIRECT_LIMIT` dofs (level 2) the factors
-are freed after every step (`NSOptions.release`): a junction's two channels then never hold
-factors at the same time (one process peaks at 9.8 GB on the rectangular junction at level 2,
-340k dofs per channel), at the price of a symbolic factorisation per step. An iterative solver
+whose symbolic factorisation is kept (the pattern never changes). `NSOptions.factors` says how
+the steps use it. "fresh" (the default up to `stokes.DIRECT_LIMIT` dofs): each iteration costs
+one assembly and one numeric factorisation. "kept" (the default above, level 2): each step is
+solved by GMRES preconditioned with the factors of an earlier Jacobian, renewed when GMRES needs
+more than `NSOptions.refactor_after` iterations (`NewtonSystem`), as the Stokes solver's
+"reuse". At level 2 a factorisation costs about 50 solves with it, so the rectangular
+junction's 2 kPa point took 565 s instead of 1030 s (3-4 factorisations per channel instead of
+8; measured in docs/models.md, "Navier–Stokes"); a process holds both channels' factors and
+peaks at 16.6 GB. "released": fresh, and freed after every step, so that a junction's two
+channels never hold factors at the same time (9.8 GB on the rectangular junction at level 2,
+340k dofs per channel; two junctions on two ranks fit in 24 GB), at the price of a symbolic
+factorisation per step. The solution is the same either way to the solver tolerance. An iterative solver
 is no substitute yet: convection dominates at the cell level, and the velocity block of the
 Jacobian defeats BoomerAMG from a 250 Pa channel drop and ILU(0) from 1 kPa, where its diagonal
 has negative entries (bench/ns_velocity_block.py; the Stokes velocity block: 6 and 19
@@ -137,6 +144,7 @@ from .stokes import DIRECT_LIMIT
 
 log = logging.getLogger(__name__)
 INLETS = ("developed", "do-nothing")
+FACTORS = ("auto", "fresh", "kept", "released")
 #: a time step of `ChannelNavierStokes.march` is solved to rtol or to this fraction of its initial
 #: residual (the steady residual of the state it starts from), whichever is larger
 STEP_RTOL = 1e-6
@@ -163,10 +171,15 @@ class NSOptions:
     inlet: str = "developed"  # "developed" (inflow profile = Stokes port profile x a free amplitude) or "do-nothing"
     backflow: float = 0.0  # directional backflow stabilisation on the downstream port (0 off, 1 full)
     skew: bool = False  # Temam's skew-symmetric convective form instead of (∇u u)·v
-    # free the LU factors after every Newton step (and factorise from scratch at the next): None
-    # (auto) above stokes.DIRECT_LIMIT dofs, where a junction's two channels' factors do not both
-    # fit in memory (level 2)
-    release: bool | None = None
+    # the LU factors of a channel's Newton steps (`NewtonSystem`): "fresh" (a factorisation per
+    # step, kept until the next), "kept" (each step solved by GMRES preconditioned with the factors
+    # of an earlier Jacobian, renewed when GMRES needs more than refactor_after iterations; as
+    # the Stokes solver's "reuse") or "released" (fresh, and freed after every step: a junction's
+    # two channels never hold factors at the same time). "auto": "fresh" up to
+    # stokes.DIRECT_LIMIT dofs, "kept" above, where a factorisation costs about 50 solves with
+    # it (docs/models.md, "Navier–Stokes")
+    factors: str = "auto"
+    refactor_after: int = 25
     # pseudo-transient continuation where the continuation in Δp fails (0: off): at most this
     # many implicit-Euler pseudo-time steps at the target Δp from the last converged state, one
     # Newton iteration each, the step growing as the steady residual falls (SER: tau = ptc_tau0
@@ -192,6 +205,10 @@ class NSOptions:
     def __post_init__(self):
         if self.inlet not in INLETS:
             raise ValueError(f"inlet = {self.inlet!r}: one of {', '.join(INLETS)}")
+        if self.factors not in FACTORS:
+            raise ValueError(f"factors = {self.factors!r}: one of {', '.join(FACTORS)}")
+        if self.refactor_after < 1:
+            raise ValueError(f"refactor_after = {self.refactor_after}: at least 1")
 
 
 @dataclass(frozen=True)
@@ -299,8 +316,12 @@ class ChannelNavierStokes:
         self._w_prev = dolfinx.fem.Function(self.W)
         u_, v_ = ufl.split(self.w)[0], ufl.split(test)[0]
         F += forms.pseudo_time_term(u_, ufl.split(self._w_prev)[0], v_, self.density, self._inv_tau)
-        self._newton = NewtonSystem(F, self.w, self.bcs, prefix="ns_")
-        self._release = self.opt.release if self.opt.release is not None else self.num_dofs > DIRECT_LIMIT
+        self.factors = self.opt.factors
+        if self.factors == "auto":
+            self.factors = "kept" if self.num_dofs > DIRECT_LIMIT else "fresh"
+        self._release = self.factors == "released"
+        refactor_after = self.opt.refactor_after if self.factors == "kept" else 0
+        self._newton = NewtonSystem(F, self.w, self.bcs, prefix="ns_", refactor_after=refactor_after)
         u, _ = ufl.split(self.w)
         compile_ = dolfinx.fem.form
         self._scalars = {
@@ -369,7 +390,7 @@ class ChannelNavierStokes:
             self._upstream = side
 
     def _done_with_factors(self) -> None:
-        """`NSOptions.release`: free the LU factors once the solves with them are done."""
+        """``factors = "released"``: free the LU factors once the solves with them are done."""
         if self._release:
             self._newton.release()
 

@@ -573,11 +573,11 @@ def test_stability_mu_is_the_smallest_eigenvalue_of_the_jacobian():
 
 
 def test_released_factors_give_the_same_newton_iterations(asymmetric):
-    """`NSOptions.release` (level 2: one channel's LU factors in memory at a time) frees the
+    """``NSOptions.factors = "released"`` (one channel's LU factors in memory at a time) frees the
     factors after every Newton step and factorises from scratch at the next: the same solves,
     so the same continuation, Newton iterations, staged step and stability estimate as with the
     factors kept (to round-off), and one factorisation per step either way."""
-    kept, freed = channel(asymmetric, release=False), channel(asymmetric, release=True)
+    kept, freed = channel(asymmetric, factors="fresh"), channel(asymmetric, factors="released")
     assert not kept._release and freed._release
     dp = 300.0 / [ns.stokes(1.0) for ns in (kept, freed)][1].Q_out  # Re ~ 300: continuation steps
     out = [ns.solve(dp, u0="stokes") for ns in (kept, freed)]
@@ -591,6 +591,37 @@ def test_released_factors_give_the_same_newton_iterations(asymmetric):
     stab = [ns.stability(dp, iterations=20) for ns in (kept, freed)]
     assert stab[1] == pytest.approx(stab[0], rel=1e-8)
     for ns in (kept, freed):
+        ns.destroy()
+
+
+@pytest.mark.parametrize("refactor_after", [30, 1])
+def test_kept_factors_give_the_same_solution_with_fewer_factorisations(asymmetric, refactor_after):
+    """``NSOptions.factors = "kept"`` (GMRES preconditioned by the LU factors of an earlier
+    Jacobian, renewed when GMRES needs more than ``refactor_after`` iterations): the same
+    converged flow, staged step and stability estimate as one factorisation per step, over a
+    continuation to Re ~ 300 and a move of the geometry. With ``refactor_after`` = 30 most steps
+    need no factorisation (measured: 4 against 15); with 1 nearly every solve falls back on fresh
+    factors, and the result is still the same."""
+    direct, kept = channel(asymmetric), channel(asymmetric, factors="kept", refactor_after=refactor_after)
+    assert direct.factors == "fresh" and kept.factors == "kept"
+    dp = 300.0 / [ns.stokes(1.0) for ns in (direct, kept)][1].Q_out
+    out = [ns.solve(dp, u0="stokes") for ns in (direct, kept)]
+    assert out[0].converged and out[1].converged and out[0].continuation_steps > 0
+    assert out[1].Q_out == pytest.approx(out[0].Q_out, rel=1e-10)
+    y = direct.mesh.geometry.x[:, 1]
+    bump = 0.02 * np.sin(np.pi * (y - y.min()) / (y.max() - y.min()))
+    for ns in (direct, kept):
+        ns.set_displacement(bump)
+    moved = [ns.solve(1.2 * dp) for ns in (direct, kept)]
+    assert moved[0].converged and moved[1].converged
+    assert moved[1].Q_out == pytest.approx(moved[0].Q_out, rel=1e-10)
+    staged = [ns.stage_step(1.1 * dp) for ns in (direct, kept)]
+    assert staged[1] == pytest.approx(staged[0], rel=1e-8)
+    stab = [ns.stability(1.2 * dp, iterations=20) for ns in (direct, kept)]
+    assert stab[1] == pytest.approx(stab[0], rel=1e-6)
+    if refactor_after > 1:
+        assert kept.n_factorizations < direct.n_factorizations / 2 and kept._newton.krylov_iterations > 0
+    for ns in (direct, kept):
         ns.destroy()
 
 
