@@ -450,7 +450,9 @@ class NewtonSystem:
         z.set(0.0)
         z.array[dofs] = values
         rows = (dofs + self.A.getOwnershipRange()[0]).astype(PETSc.IntType)
-        self._mode = (dofs, rows, z, [z.duplicate() for _ in range(4)])
+        work = [z.duplicate() for _ in range(4)]
+        work[3].set(0.0)  # d2, the initial guess of the next step's second solve
+        self._mode = (dofs, rows, z, work)
 
     def _free_mode(self) -> None:
         if self._mode is not None:
@@ -506,7 +508,9 @@ class NewtonSystem:
             y.array[dofs] = 0.0
             self.A.zeroRowsColumns(rows, diag=1.0)  # A00 (the pattern is kept)
             self._solve(f0, self.dx)
-            self._solve(y, d2, step=False)  # the same factorisation
+            # the same factorisation; with kept factors started from the last step's d2 (y = A z
+            # changes little from one step to the next)
+            self._solve(y, d2, step=False, guess=True)
             self._azz = azz
             da = (fz - yt.dot(self.dx)) / (azz - yt.dot(d2))
             self.dx.axpy(-da, d2)
@@ -539,16 +543,20 @@ class NewtonSystem:
         self.ksp.setOperators(self.A)
         self._factored = False
 
-    def _solve(self, rhs, out, step: bool = True) -> None:
+    def _solve(self, rhs, out, step: bool = True, guess: bool = False) -> None:
         """``A out = rhs``. Direct: a step's solve factorises A (``step``), later ones reuse it.
-        Kept factors: GMRES with them, renewed (A factorised, the solve repeated) when it fails."""
-        if self.refactor_after > 0 and self._factored:
+        Kept factors: GMRES with them (from ``out`` if ``guess``), renewed (A factorised, the
+        solve repeated) when it fails."""
+        kept = self.refactor_after > 0
+        if kept:
+            self.ksp.setInitialGuessNonzero(bool(guess))  # (a direct solve has no initial guess)
+        if kept and self._factored:
             self.ksp.getPC().setReusePreconditioner(True)
             self.ksp.solve(rhs, out)
             self.krylov_iterations += self.ksp.getIterationNumber()
             if self.ksp.getConvergedReason() > 0:
                 return
-        if self.refactor_after > 0:
+        if kept:
             self.ksp.getPC().setReusePreconditioner(False)  # A changed since its factors: factorise it
         self.ksp.solve(rhs, out)
         if step or self.refactor_after > 0:
