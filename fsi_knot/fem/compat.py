@@ -10,6 +10,7 @@ FEniCSx stack raises one clear `MissingDependency`.
 from __future__ import annotations
 
 import logging
+import math
 import sys
 
 import numpy as np
@@ -365,6 +366,10 @@ def mesh_from_arrays(comm, points, cells, cell_values=None, facets=None, facet_v
 # ---- nonlinear problems -----------------------------------------------------------------------
 #: kept-factor GMRES (`NewtonSystem`, ``refactor_after`` > 0) solves to this relative true residual
 KRYLOV_RTOL = 1e-10
+#: ... and gives up after this many iterations (renewing the factors) when its mean rate so far
+#: would need more than ``refactor_after`` in all: a failing solve then costs a few solves with
+#: the factors instead of ``refactor_after`` (2 s each at level 2)
+KRYLOV_PROBE = 5
 
 
 class NewtonSystem:
@@ -421,6 +426,8 @@ class NewtonSystem:
             self.ksp.setGMRESRestart(self.refactor_after)
             self.ksp.setTolerances(rtol=KRYLOV_RTOL, atol=0.0, max_it=self.refactor_after)
             self.ksp.setInitialGuessNonzero(False)
+            self.ksp.setConvergenceTest(self._krylov_test)
+            self._bnorm = self._r0 = 0.0
         else:
             self.ksp.setType("preonly")
         pc = self.ksp.getPC()
@@ -543,6 +550,24 @@ class NewtonSystem:
         self.ksp.setOperators(self.A)
         self._factored = False
 
+    def _krylov_test(self, ksp, its, rnorm):
+        """Kept-factor GMRES: converged at ``|r| <= KRYLOV_RTOL |rhs|``; failed at ``refactor_after``
+        iterations, or from `KRYLOV_PROBE` on when the mean rate so far would not get there
+        within them."""
+        reason = PETSc.KSP.ConvergedReason
+        if its == 0:
+            self._r0 = rnorm
+        target = KRYLOV_RTOL * self._bnorm
+        if rnorm <= target:
+            return reason.CONVERGED_RTOL
+        if its >= self.refactor_after:
+            return reason.DIVERGED_MAX_IT
+        if its >= KRYLOV_PROBE and self._r0 > 0:
+            rate = (rnorm / self._r0) ** (1.0 / its)
+            if rate >= 1.0 or its + math.log(target / rnorm) / math.log(rate) > self.refactor_after:
+                return reason.DIVERGED_MAX_IT
+        return reason.ITERATING
+
     def _solve(self, rhs, out, step: bool = True, guess: bool = False) -> None:
         """``A out = rhs``. Direct: a step's solve factorises A (``step``), later ones reuse it.
         Kept factors: GMRES with them (from ``out`` if ``guess``), renewed (A factorised, the
@@ -550,6 +575,7 @@ class NewtonSystem:
         kept = self.refactor_after > 0
         if kept:
             self.ksp.setInitialGuessNonzero(bool(guess))  # (a direct solve has no initial guess)
+            self._bnorm = rhs.norm()
         if kept and self._factored:
             self.ksp.getPC().setReusePreconditioner(True)
             self.ksp.solve(rhs, out)

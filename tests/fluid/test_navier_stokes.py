@@ -600,7 +600,7 @@ def test_kept_factors_give_the_same_solution_with_fewer_factorisations(asymmetri
     Jacobian, renewed when GMRES needs more than ``refactor_after`` iterations): the same
     converged flow, staged step and stability estimate as one factorisation per step, over a
     continuation to Re ~ 300 and a move of the geometry. With ``refactor_after`` = 30 most steps
-    need no factorisation (measured: 4 against 15); with 1 nearly every solve falls back on fresh
+    need no factorisation (measured: 5 against 15); with 1 nearly every solve falls back on fresh
     factors, and the result is still the same."""
     direct, kept = channel(asymmetric), channel(asymmetric, factors="kept", refactor_after=refactor_after)
     assert direct.factors == "fresh" and kept.factors == "kept"
