@@ -396,8 +396,9 @@ class NewtonSystem:
 
     **Kept factors** (``refactor_after`` > 0): a solve does not factorise the current Jacobian but runs
     right-preconditioned GMRES on it with the LU factors of an earlier one (to ``|r| <= KRYLOV_RTOL
-    |rhs|``, the true residual); only when that takes more than ``refactor_after`` iterations are the
-    factors renewed (and the solve repeated with them). A Newton step on a slightly changed state
+    |rhs|``, the true residual); only when that takes more than ``refactor_after`` iterations (or
+    its rate after `KRYLOV_PROBE` says it would) are the factors renewed (and the solve repeated
+    with them). A Newton step on a slightly changed state
     or geometry then costs a few triangular solves instead of a factorisation. The steps are those
     of the exact Jacobian to ``KRYLOV_RTOL``, so Newton converges to the same solution, with
     the same test of convergence. ``refactor_after`` = 0: one factorisation per step, a direct solve.

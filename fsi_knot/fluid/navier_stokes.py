@@ -66,17 +66,17 @@ the steps use it. "fresh" (the default up to `stokes.DIRECT_LIMIT` dofs): each i
 one assembly and one numeric factorisation. "kept" (the default above, level 2): each step is
 solved by GMRES preconditioned with the factors of an earlier Jacobian, renewed when GMRES needs
 more than `NSOptions.refactor_after` iterations (`NewtonSystem`), as the Stokes solver's
-"reuse". At level 2 a factorisation costs about 50 solves with it, so the rectangular
-junction's 2 kPa point took 565 s instead of 1030 s (3-4 factorisations per channel instead of
-8; measured in docs/models.md, "Navier–Stokes"); a process holds both channels' factors and
-peaks at 16.6 GB. "released": fresh, and freed after every step, so that a junction's two
-channels never hold factors at the same time (9.8 GB on the rectangular junction at level 2,
-340k dofs per channel; two junctions on two ranks fit in 24 GB), at the price of a symbolic
-factorisation per step. The solution is the same either way to the solver tolerance. An iterative solver
-is no substitute yet: convection dominates at the cell level, and the velocity block of the
-Jacobian defeats BoomerAMG from a 250 Pa channel drop and ILU(0) from 1 kPa, where its diagonal
-has negative entries (bench/ns_velocity_block.py; the Stokes velocity block: 6 and 19
-iterations). The Jacobian at ``u = 0`` is the Stokes operator and the residual there is the
+"reuse". At level 2 a factorisation costs about 50 solves with it, so the rectangular junction's
+2 kPa point took 565 s instead of 1030 s (3-4 factorisations per channel instead of 8) and its
+10 kPa point 837 s instead of 2047 s (README, "Speed against accuracy"); a process holds both
+channels' factors and peaks at 16.6 GB. "released": fresh, and freed after every step, so that a
+junction's two channels never hold factors at the same time (9.8 GB on the rectangular junction
+at level 2, 340k dofs per channel; two junctions on two ranks fit in 24 GB), at the price of a
+symbolic factorisation per step. The solution is the same either way to the solver tolerance. An
+iterative solver is no substitute yet: convection dominates at the cell level, and the velocity
+block of the Jacobian defeats BoomerAMG from a 250 Pa channel drop and ILU(0) from 1 kPa, where
+its diagonal has negative entries (bench/ns_velocity_block.py; the Stokes velocity block: 6 and
+19 iterations). The Jacobian at ``u = 0`` is the Stokes operator and the residual there is the
 port load, so a Newton step from the zero state IS the Stokes solve at
 the same ``Δp`` (``Δp`` times the unit Stokes flow): the "Stokes start" costs one iteration. The
 default start is the current state of this channel (its last solve or Newton steps, on whatever
