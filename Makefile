@@ -14,6 +14,9 @@ export OMPI_MCA_rmaps_base_oversubscribe := 1
 export MPLBACKEND := Agg
 # MPI ranks share out the runs of a study; one BLAS thread per rank on 2 cores
 export OPENBLAS_NUM_THREADS := 1
+# a target that runs one process (too big for two ranks) gives its BLAS every core: the LU
+# factorisations that dominate level 2 run 1.4x faster on 2 threads (bench/bench_ns_lu.py)
+ALONE := OPENBLAS_NUM_THREADS=$(shell nproc)
 NP ?= 2
 MPIRUN := mpirun -n $(NP) --oversubscribe
 RESUME ?=
@@ -121,7 +124,7 @@ soft-membrane: setup
 tradeoff: setup
 	@mkdir -p $(RESULTS)
 	@# one process: the two level-3 Stokes runs at once would need more than 24 GB
-	$(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
+	$(ALONE) $(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff.h5 --plot $(RESULTS)/tradeoff.png --summary fsi_knot/data/tradeoff_summary.json
 
 tradeoff-quick: setup
@@ -151,13 +154,13 @@ tradeoff-ns-l2: setup
 	@mkdir -p $(RESULTS)
 	@# one process, the junctions one after the other: each channel keeps its LU factors at level 2
 	@# (16.6 GB at the peak; two junctions on two ranks would not fit); hours: resume it with RESUME=1
-	$(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
+	$(ALONE) $(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
 
 ns-level2: setup
 	@mkdir -p $(RESULTS)
 	@# one process: it holds up to 16.6 GB at level 2 (both channels' LU factors kept)
-	$(FSI) study studies/ns_level2.toml -o $(RESULTS)/ns_level2.h5 $(STUDY_FLAGS)
+	$(ALONE) $(FSI) study studies/ns_level2.toml -o $(RESULTS)/ns_level2.h5 $(STUDY_FLAGS)
 	$(PY) scripts/inertia.py $(RESULTS)/ns_level2.h5 $(wildcard $(RESULTS)/tradeoff_quick.h5) $(wildcard $(RESULTS)/inertia_l1.h5) --plot $(RESULTS)/ns_level2.png
 
 walls: setup
