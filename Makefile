@@ -41,7 +41,7 @@ help:
 	@echo "make soft-membrane  the soft membrane (E = 0.2 MPa): lubrication L0/L1, Stokes L0/L1 -> results/soft_membrane.*"
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
-	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (one process, 16.6 GB; hours; resumable) -> results/tradeoff_ns_l2.h5"
+	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (one process, 16.6 GB; hours; RESUME=1, archive/) -> results/tradeoff_ns_l2.h5"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
 	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 16.6 GB, ~1 h) -> results/ns_level2.h5"
@@ -155,7 +155,10 @@ tradeoff-ns-l2: setup
 	@# one process, the junctions one after the other: each channel keeps its LU factors at level 2
 	@# (16.6 GB at the peak; two junctions on two ranks would not fit); hours: resume it with RESUME=1
 	$(ALONE) $(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
-	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json
+	@if [ -f $(RESULTS)/tradeoff_quick.h5 ]; then \
+	  echo "$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 ..."; \
+	  $(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json; \
+	else echo "tradeoff-ns-l2: no $(RESULTS)/tradeoff_quick.h5 to join the rung to: make tradeoff-quick, then make tradeoff-ns-l2 RESUME=1"; fi
 
 ns-level2: setup
 	@mkdir -p $(RESULTS)
