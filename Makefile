@@ -155,10 +155,8 @@ tradeoff-ns-l2: setup
 	@# one process, the junctions one after the other: each channel keeps its LU factors at level 2
 	@# (16.6 GB at the peak; two junctions on two ranks would not fit); hours: resume it with RESUME=1
 	$(ALONE) $(FSI) study studies/tradeoff_ns_l2.toml -o $(RESULTS)/tradeoff_ns_l2.h5 $(STUDY_FLAGS)
-	@if [ -f $(RESULTS)/tradeoff_quick.h5 ]; then \
-	  echo "$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 ..."; \
-	  $(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json; \
-	else echo "tradeoff-ns-l2: no $(RESULTS)/tradeoff_quick.h5 to join the rung to: make tradeoff-quick, then make tradeoff-ns-l2 RESUME=1"; fi
+	@# joined to the quick ladder when its file exists (this target does not write it)
+	$(if $(wildcard $(RESULTS)/tradeoff_quick.h5),$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff_quick.h5 --with $(RESULTS)/tradeoff_ns_l2.h5 --plot $(RESULTS)/tradeoff_ns_l2.png --summary $(RESULTS)/tradeoff_ns_l2_summary.json,@echo "tradeoff-ns-l2: no $(RESULTS)/tradeoff_quick.h5 to join the rung to: make tradeoff-quick, then make tradeoff-ns-l2 RESUME=1")
 
 ns-level2: setup
 	@mkdir -p $(RESULTS)

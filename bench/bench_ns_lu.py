@@ -23,7 +23,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 VARIANTS = {
     "threads-1": ({"OPENBLAS_NUM_THREADS": "1"}, {}),
@@ -44,9 +43,8 @@ a = ap.parse_args()
 
 def child(name: str) -> dict:
     import dataclasses
-    import statistics
 
-    from common import scene
+    from common import median, scene, timed
     from petsc4py import PETSc
 
     from fsi_knot.coupled import fluids
@@ -58,14 +56,11 @@ def child(name: str) -> dict:
     j = CoupledJunction(scene(a.shape, fidelity="navier-stokes", level=a.level))
     c = j.fluid.solvers["lower"]
     c.stokes(a.dp)
-    times, flow = [], None
-    for _ in range(a.reps):
-        t0 = time.perf_counter()
-        flow = c.newton_step(a.dp, 1)
-        times.append(time.perf_counter() - t0)
+    steps = [timed(c.newton_step, a.dp, 1) for _ in range(a.reps)]
+    flow, times = steps[-1][0], [t for _, t in steps]
     F = c._newton.ksp.getPC().getFactorMatrix()
     out = {
-        "time": statistics.median(times),
+        "time": median(times),
         "ordering": F.getMumpsInfog(7),
         "factor_entries": F.getMumpsInfog(29),
         "memory_MB": F.getMumpsInfog(22),
