@@ -270,7 +270,7 @@ class CoupledJunction:
         # linear in s = |dp|^(1/3) (the tension-dominated scaling zeta ~ dp^(1/3))
         return self.bounds.project(z1 + (z1 - z2) / (s1 - s2) * (s - s1))
 
-    def solve(self, dp: float, callback=None, checkpoint=None) -> PointResult:
+    def solve(self, dp: float, callback=None, checkpoint=None, first_failed: bool = False) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
 
         A point that fails from the predictor is retried by continuation: ``4**k`` pressure
@@ -283,12 +283,18 @@ class CoupledJunction:
         ``checkpoint(points)``, if given, is called after every converged attempt, sub-steps
         included, with the predictor's converged states [(dp, deflection dofs), ...] (what `seed`
         takes): a point killed after some sub-steps resumes from the last of them.
+        ``first_failed`` says that its first attempt is known to have failed (a resumed point
+        whose checkpoint holds sub-steps, `RunWriter.in_substeps`): the sub-steps start at once.
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
         retry = dp != 0 and self.scene.numerics.substeps > 0
-        first = self._solve_point(dp, callback, full=not retry, checkpoint=checkpoint)
+        if retry and first_failed:
+            first = PointResult(dp=float(dp), message="failed before the interruption (not repeated)")
+            log.info("dp = %g Pa: resuming its pressure sub-steps (the first attempt failed before)", dp)
+        else:
+            first = self._solve_point(dp, callback, full=not retry, checkpoint=checkpoint)
         if first.converged or not retry:
             return first
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]

@@ -292,6 +292,18 @@ class RunWriter:
                 return 0.0
             return float(c.attrs.get("elapsed", 0.0))
 
+    def in_substeps(self, point: int, dp: float) -> bool:
+        """Whether point ``point`` (at ``dp``, Pa) was killed in its pressure sub-steps: the
+        checkpoint was taken while solving it and does not hold ``dp`` itself. Sub-steps follow
+        only a failed first attempt, and only a converged attempt writes the checkpoint, so its
+        first attempt failed before the kill and need not be repeated (`CoupledJunction.solve`'s
+        ``first_failed``)."""
+        with self._open() as f:
+            c = f[self.run].get(S.CHECKPOINT_GROUP)
+            if not isinstance(c, h5py.Group) or int(c.attrs.get("point", -1)) != point or "dp" not in c:
+                return False
+            return not bool(np.any(np.isclose(np.asarray(c["dp"]), dp, rtol=1e-12, atol=0.0)))
+
     def seeds(self, count: int = 4) -> list[tuple[float, np.ndarray]]:
         """(dp, deflection dofs) of the last ``count`` converged states to restart a predictor: the
         run's checkpoint (which may hold sub-steps of a point killed in flight), or in a file

@@ -128,6 +128,8 @@ def run_coupled(
             dp = float(spec.dp[i])
             # a point resumed from a checkpoint counts the time spent on it before the kill
             carried = w.carried_time(i) if root and i == n0 else 0.0
+            # killed in its sub-steps: its first attempt failed then, do not repeat it
+            first_failed = comm.bcast(bool(root and i == n0 and w.in_substeps(i, dp)), root=0)
             t0 = time.perf_counter()
 
             def checkpoint(states, i=i, t0=t0, carried=carried):
@@ -137,6 +139,7 @@ def run_coupled(
                 dp,
                 callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None,
                 checkpoint=checkpoint if root else None,
+                first_failed=first_failed,
             )
             if carried:
                 r.wall_time += carried

@@ -396,6 +396,15 @@ def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_l
     assert first_substep == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # anchored at 20 kPa
     assert r.Q == pytest.approx(done.Q, rel=1e-5)  # the same point within the coupling tolerance
 
+    # told that its first attempt failed before the kill, it goes straight to those sub-steps
+    again = CoupledJunction(scene())
+    again.seed(after_two)
+    evaluated, _ = _failing_from_the_second_iterate(again)
+    r = again.solve(40e3, first_failed=True)
+    assert r.converged and r.substeps == 3 and "not repeated" in r.message, r.message
+    assert evaluated[0][0] == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # no 40 kPa attempt first
+    assert r.Q == pytest.approx(done.Q, rel=1e-5)
+
 
 def test_sweep_through_zero_starts_the_new_direction_afresh():
     """After reverse-flow points, the first forward point must not inherit their IQN-ILS secant

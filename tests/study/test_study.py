@@ -215,6 +215,37 @@ def test_a_point_resumed_from_a_checkpoint_counts_the_time_before_the_kill(tmp_p
             assert "includes 100 s before the interruption" in json.loads(f[name].attrs["notes"])["2"]
 
 
+@pytest.mark.fem
+def test_a_point_killed_in_its_substeps_resumes_them_without_a_new_first_attempt(tmp_path):
+    """A checkpoint taken while solving the last point that holds a state short of it (a
+    sub-step: those follow only a failed first attempt) resumes the sub-steps from there, and the
+    point says its first attempt was not repeated; a checkpoint of the point's own pressure (killed
+    before it was stored) or of an earlier point only reseeds the predictor."""
+    from fsi_knot.results.writer import RunWriter
+
+    p = study_file(tmp_path, fidelities='["lubrication"]', points=3)
+    out = tmp_path / "r.h5"
+    run_study(load_study(p), out, progress=False)
+    before = runs_of(out)
+    run = "runs/paper_conforming/k12/lubrication_L0"
+    with h5py.File(out, "a") as f:  # what a kill after a sub-step at 30 kPa of point 2 leaves behind
+        g = f[run]
+        g.attrs["n_done"], g.attrs["status"] = 2, "running"
+        z = g["checkpoint/zeta_dofs"][()]
+        g.attrs["notes"] = "{}"
+    w = RunWriter(out, run)
+    assert not w.in_substeps(2, 40e3)  # the finished run's checkpoint: point 2 and its own state
+    w.checkpoint([(0.0, z[0]), (20e3, z[1]), (30e3, 0.5 * (z[1] + z[2]))], point=2, elapsed=10.0)
+    assert w.in_substeps(2, 40e3) and not w.in_substeps(1, 40e3) and not w.in_substeps(2, 30e3)
+    run_study(load_study(p), out, resume=True, progress=False)
+    with h5py.File(out, "r") as f:
+        g = f[run]
+        assert g.attrs["status"] == "done" and g["converged"][2]
+        note = json.loads(g.attrs["notes"])["2"]  # 4 sub-steps from 30 kPa, no first attempt at 40 kPa
+        assert "converged after 3 pressure sub-steps (first attempt: failed before the interruption" in note
+        assert g["Q"][2] == pytest.approx(before[run]["Q"][2], rel=1e-5)
+
+
 @pytest.mark.slow
 def test_mpi_study_equals_serial(tmp_path):
     serial, par = run_study_serial_and_mpi(study_file(tmp_path, points=5), tmp_path)
