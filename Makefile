@@ -40,7 +40,7 @@ help:
 	@echo "make paper-figures  the paper's figures from the reduced model and the first-principles runs"
 	@echo "make soft-membrane  the soft membrane (E = 0.2 MPa): lubrication L0/L1, Stokes L0/L1 -> results/soft_membrane.*"
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
-	@echo "make tradeoff-quick the ladder at levels 0..2 (~30 min) -> results/tradeoff_quick.h5, .png"
+	@echo "make tradeoff-quick the ladder at levels 0..2, Navier-Stokes at 0..1 (1 h 23 min on 2 cores) -> results/tradeoff_quick.h5, .png"
 	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (one process, 16.6 GB; hours; RESUME=1, archive/) -> results/tradeoff_ns_l2.h5"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
