@@ -10,6 +10,8 @@ import numpy as np
 from .common import pyplot, save
 
 _MARKERS = {2e3: "o", 10e3: "s", 40e3: "^"}
+#: failed points are drawn this factor above the panel's largest error
+FAILED_ABOVE = 3.0
 _COLORS = {"reduced": "k", "lubrication": "tab:blue", "stokes": "tab:orange", "navier-stokes": "tab:red"}
 
 
@@ -18,31 +20,56 @@ def tradeoff_figure(rows: Sequence, shapes: Sequence[str], out: str | Path) -> P
 
     ``rows``: `fsi_knot.analysis.tradeoff.TradeoffRow`-like objects (shape, rung, fidelity, level,
     dp [Pa], error_Q, time [s]). Markers tell the pressure (2, 10, 40 kPa), colours the fidelity.
+    A failed point (no error: NaN or infinite) is an ``x`` on the line "failed" above the errors,
+    at the time it took to fail.
     """
+    return save(draw_tradeoff(rows, shapes), out)
+
+
+def draw_tradeoff(rows: Sequence, shapes: Sequence[str]):
+    """The figure of `tradeoff_figure` (not saved)."""
     plt = pyplot()
     fig, axes = plt.subplots(1, len(shapes), figsize=(6 * len(shapes), 4.6), constrained_layout=True, squeeze=False)
     for ax, shape in zip(axes[0], shapes):
         sel = [r for r in rows if r.shape == shape]
+        finite = [r.error_Q for r in sel if np.isfinite(r.error_Q)]
+        failed_y = FAILED_ABOVE * max(finite, default=1.0)
         for rung in sorted({r.rung for r in sel}):
             rs = [r for r in sel if r.rung == rung]
             t = [max(r.time, 1e-4) for r in rs]
+            e = [max(r.error_Q, 1e-7) if np.isfinite(r.error_Q) else failed_y for r in rs]
             color = _COLORS.get(rs[0].fidelity, "tab:green")
-            ax.plot(t, [max(r.error_Q, 1e-7) for r in rs], "-", color=color, alpha=0.25)
-            for r in rs:
+            ax.plot(t, e, "-", color=color, alpha=0.25)
+            for r, ti, ei in zip(rs, t, e):
+                ok = np.isfinite(r.error_Q)
                 ax.scatter(
-                    max(r.time, 1e-4),
-                    max(r.error_Q, 1e-7),
-                    marker=_MARKERS.get(r.dp, "x"),
+                    ti,
+                    ei,
+                    marker=_MARKERS.get(r.dp, "x") if ok else "x",
                     color=color,
                     alpha=min(1.0, 0.4 + 0.2 * max(r.level, 0)),
                 )
-            ax.annotate(
-                rung, (np.median(t), max(rs[-1].error_Q, 1e-7)), fontsize=7, xytext=(3, 3), textcoords="offset points"
-            )
+                if not ok:
+                    ax.annotate(
+                        f"{rung} failed at {r.dp / 1e3:g} kPa",
+                        (ti, ei),
+                        fontsize=7,
+                        xytext=(-5, -4 - 9 * max(r.level, 0)),
+                        textcoords="offset points",
+                        ha="right",
+                        va="top",
+                    )
+            last = next((i for i in range(len(rs) - 1, -1, -1) if np.isfinite(rs[i].error_Q)), None)
+            if last is not None:
+                # levels of one fidelity often end at the same error: stagger their labels
+                lift = 3 + 8 * max(rs[0].level, 0)
+                ax.annotate(rung, (t[last], e[last]), fontsize=7, xytext=(3, lift), textcoords="offset points")
+        if len(finite) < len(sel):
+            ax.axhline(failed_y, color="0.6", lw=0.6, ls=":")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time per point [s]")
         ax.set_ylabel("relative error in Q")
-        ax.set_title(f"{shape} [12]: error vs cost (markers: o 2, s 10, ^ 40 kPa)", fontsize=9)
+        ax.set_title(f"{shape} [12]: error vs cost (markers: o 2, s 10, ^ 40 kPa; x failed)", fontsize=9)
         ax.grid(alpha=0.3, which="both")
-    return save(fig, out)
+    return fig

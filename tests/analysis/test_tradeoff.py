@@ -162,6 +162,30 @@ def test_navier_stokes_levels_are_judged_against_the_reference_times_the_other_l
     assert lub.reference == "stokes L0,L1,L2,L3"  # the other rungs are unchanged
 
 
+def test_the_figure_shows_failed_points_above_the_errors(study):
+    """A failed point has no error but is not left out of the figure: an ``x`` at the time it
+    took, a factor `FAILED_ABOVE` above the panel's largest error, named in a label."""
+    from fsi_knot.viz.tradeoff import FAILED_ABOVE, draw_tradeoff
+
+    with h5py.File(study, "a") as f:
+        for lv in (0, 1):
+            q = 0.9 * q_at(lv)
+            q[-1] = np.nan if lv == 1 else q[-1]
+            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    rows, _ = analyse(study)
+    failed = [r for r in rows if not np.isfinite(r.error_Q)]
+    assert failed  # the NaN point (and level 0's, whose reference there is NaN)
+    top = FAILED_ABOVE * max(r.error_Q for r in rows if np.isfinite(r.error_Q))
+    ax = draw_tradeoff(rows, ["rectangular"]).axes[0]
+    drawn = np.vstack([c.get_offsets() for c in ax.collections])
+    assert len(drawn) == len(rows)
+    for r in failed:
+        assert np.any(np.all(np.isclose(drawn, [r.time, top]), axis=1))
+    labels = [t.get_text() for t in ax.texts]
+    assert f"navier-stokes_L1 failed at {DP[-1] / 1e3:g} kPa" in labels
+    assert "navier-stokes_L1" in labels  # its rung label sits on its last finite point
+
+
 def test_a_single_navier_stokes_level_has_no_reference(study):
     with h5py.File(study, "a") as f:
         write_run(f, "runs/s/k/navier-stokes_L0", "navier-stokes", 0, 0.9 * q_at(0), DP, h=H[0])
