@@ -287,10 +287,8 @@ class RunWriter:
         """Wall time [s] already spent on point ``point`` before the study was killed: the
         ``elapsed`` of a checkpoint taken while solving it (0 if there is none)."""
         with self._open() as f:
-            c = f[self.run].get(S.CHECKPOINT_GROUP)
-            if not isinstance(c, h5py.Group) or int(c.attrs.get("point", -1)) != point:
-                return 0.0
-            return float(c.attrs.get("elapsed", 0.0))
+            c = self._checkpoint_of(f, point)
+            return 0.0 if c is None else float(c.attrs.get("elapsed", 0.0))
 
     def in_substeps(self, point: int, dp: float) -> bool:
         """Whether point ``point`` (at ``dp``, Pa) was killed in its pressure sub-steps: the
@@ -299,10 +297,17 @@ class RunWriter:
         first attempt failed before the kill and need not be repeated (`CoupledJunction.solve`'s
         ``first_failed``)."""
         with self._open() as f:
-            c = f[self.run].get(S.CHECKPOINT_GROUP)
-            if not isinstance(c, h5py.Group) or int(c.attrs.get("point", -1)) != point or "dp" not in c:
+            c = self._checkpoint_of(f, point)
+            if c is None or "dp" not in c:
                 return False
             return not bool(np.any(np.isclose(np.asarray(c["dp"]), dp, rtol=1e-12, atol=0.0)))
+
+    def _checkpoint_of(self, f: h5py.File, point: int) -> h5py.Group | None:
+        """The run's checkpoint group if it was taken while solving point ``point``, else None."""
+        c = f[self.run].get(S.CHECKPOINT_GROUP)
+        if not isinstance(c, h5py.Group) or int(c.attrs.get("point", -1)) != point:
+            return None
+        return c
 
     def seeds(self, count: int = 4) -> list[tuple[float, np.ndarray]]:
         """(dp, deflection dofs) of the last ``count`` converged states to restart a predictor: the

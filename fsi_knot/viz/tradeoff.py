@@ -45,7 +45,7 @@ def draw_tradeoff(rows: Sequence, shapes: Sequence[str]):
                 ax.scatter(
                     ti,
                     ei,
-                    marker=_MARKERS.get(r.dp, "x") if ok else "x",
+                    marker=_MARKERS.get(r.dp, "D") if ok else "x",  # x is kept for failures
                     color=color,
                     alpha=min(1.0, 0.4 + 0.2 * max(r.level, 0)),
                 )
