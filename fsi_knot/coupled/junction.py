@@ -281,8 +281,9 @@ class CoupledJunction:
         have both (docs/models.md, "Cost of a failure").
 
         ``checkpoint(points)``, if given, is called after every converged attempt, sub-steps
-        included, with the predictor's converged states [(dp, deflection dofs), ...] (what `seed`
-        takes): a point killed after some sub-steps resumes from the last of them.
+        included, and once after a failed first attempt, before its sub-steps, with the
+        predictor's converged states [(dp, deflection dofs), ...] (what `seed` takes): a point
+        killed in its sub-steps resumes from the last of them and skips the first attempt.
         ``first_failed`` says that its first attempt is known to have failed (a resumed point
         whose checkpoint holds sub-steps, `RunWriter.in_substeps`): the sub-steps start at once.
         """
@@ -297,6 +298,10 @@ class CoupledJunction:
             first = self._solve_point(dp, callback, full=not retry, checkpoint=checkpoint)
         if first.converged or not retry:
             return first
+        if checkpoint is not None and not first_failed:
+            # the same states, now taken while solving this point: a kill in the sub-steps below
+            # resumes them without repeating this failed attempt (`RunWriter.in_substeps`)
+            checkpoint(list(self._converged))
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
         a = max(done, default=0.0)
         notes = []

@@ -292,10 +292,10 @@ class RunWriter:
 
     def in_substeps(self, point: int, dp: float) -> bool:
         """Whether point ``point`` (at ``dp``, Pa) was killed in its pressure sub-steps: the
-        checkpoint was taken while solving it and does not hold ``dp`` itself. Sub-steps follow
-        only a failed first attempt, and only a converged attempt writes the checkpoint, so its
-        first attempt failed before the kill and need not be repeated (`CoupledJunction.solve`'s
-        ``first_failed``)."""
+        checkpoint was taken while solving it and does not hold ``dp`` itself. It is written
+        after a converged attempt or a failed first attempt (before the sub-steps that follow only
+        such a failure), so the first attempt failed before the kill and need not be repeated
+        (`CoupledJunction.solve`'s ``first_failed``)."""
         with self._open() as f:
             c = self._checkpoint_of(f, point)
             if c is None or "dp" not in c:

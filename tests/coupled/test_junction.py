@@ -370,9 +370,11 @@ def test_a_failed_substep_says_why():
 
 
 def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_last():
-    """Every converged attempt, sub-steps included, reaches ``checkpoint``; a junction seeded
-    from the checkpoint taken after the second sub-step anchors its own sub-steps there (the
-    point killed in flight resumes from 20 kPa, not from 10 kPa) and reaches the same point."""
+    """Every converged attempt, sub-steps included, reaches ``checkpoint``, and so does a failed
+    first attempt before its sub-steps (unchanged states: a kill in the first sub-step resumes
+    without it); a junction seeded from the checkpoint taken after the second sub-step anchors its
+    own sub-steps there (the point killed in flight resumes from 20 kPa, not from 10 kPa) and
+    reaches the same point."""
     j = CoupledJunction(scene())
     saved = []
     assert j.solve(10e3, checkpoint=saved.append).converged
@@ -383,8 +385,10 @@ def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_l
     assert done.converged and done.substeps == 3
     # after 10 kPa: one state per converged attempt, each appended (at most 4 kept)
     assert [d for d, _ in saved[-1]] == pytest.approx([*stages[:3], 40e3])
-    assert [len(s) for s in saved] == [1, 2, 3, 4, 4]
-    after_two = saved[2]  # 10 kPa and the first two sub-steps (14.1, 20 kPa)
+    assert [len(s) for s in saved] == [1, 1, 2, 3, 4, 4]
+    # the failed first attempt at 40 kPa: the states it started from, which lack 40 kPa
+    assert [d for d, _ in saved[1]] == [10e3] and np.array_equal(saved[1][0][1], saved[0][0][1])
+    after_two = saved[3]  # 10 kPa and the first two sub-steps (14.1, 20 kPa)
     assert after_two[-1][0] == pytest.approx(stages[1])
 
     resumed = CoupledJunction(scene())
