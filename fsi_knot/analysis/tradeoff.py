@@ -194,7 +194,10 @@ def analyse(path: str | Path, extra=()) -> tuple[list[TradeoffRow], dict]:
                     have = [lv for lv in others if _has(inertial[lv], p) and _has(stokes[lv], p)]
                     if not have:
                         continue
-                    ratio_level = max(have)
+                    # converged there, if any is: a failed finer level gives no ratio, a coarser
+                    # converged one does (none converged: no reference, a NaN error)
+                    solved = [lv for lv in have if _has(inertial[lv], p, True) and _has(stokes[lv], p, True)]
+                    ratio_level = max(solved or have)
                 k = ref.at(p)
                 gq, gz = ref.Q[k], ref.zeta[k]
                 q_ref, z_ref, label = gq.reference, gz.reference, ""
@@ -225,9 +228,11 @@ def analyse(path: str | Path, extra=()) -> tuple[list[TradeoffRow], dict]:
     return rows, refs
 
 
-def _has(rung: Rung, dp: float) -> bool:
-    """Whether ``rung`` has a point at the pressure ``dp`` (to 1e-9 relative)."""
-    return bool(np.any(np.abs(rung.dp - dp) <= 1e-9 * max(abs(dp), 1.0)))
+def _has(rung: Rung, dp: float, solved: bool = False) -> bool:
+    """Whether ``rung`` has a point at the pressure ``dp`` (to 1e-9 relative); with ``solved``,
+    a converged one (finite Q)."""
+    at = np.abs(rung.dp - dp) <= 1e-9 * max(abs(dp), 1.0)
+    return bool(np.any(at & np.isfinite(rung.Q))) if solved else bool(np.any(at))
 
 
 def inertia_ratio(ns: Rung, st: Rung, dp: float) -> tuple[float, float]:
@@ -252,7 +257,9 @@ def summary(rows: list[TradeoffRow]) -> dict:
     over the pressures, the mean wall time per point (s), and whether every reference it was
     judged against was in the asymptotic range. A rung with rows at fewer pressures than the
     shape's fullest rung (a run still going) is left out: its worst error would be that of the
-    pressures it has reached (`incomplete` lists them)."""
+    pressures it has reached (`incomplete` lists them). A point without an error (failed, or a
+    Navier-Stokes level that converged where every other level failed: nothing to judge it
+    against) makes the rung's worst error infinite: nothing shows it within a budget."""
     skip = set(incomplete(rows))
     out: dict = {}
     for r in rows:

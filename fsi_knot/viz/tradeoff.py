@@ -19,9 +19,10 @@ def tradeoff_figure(rows: Sequence, shapes: Sequence[str], out: str | Path) -> P
     """One log-log panel per shape: each row's (wall time per point [s], relative error in Q).
 
     ``rows``: `fsi_knot.analysis.tradeoff.TradeoffRow`-like objects (shape, rung, fidelity, level,
-    dp [Pa], error_Q, time [s]). Markers tell the pressure (2, 10, 40 kPa), colours the fidelity.
-    A failed point (no error: NaN or infinite) is an ``x`` on the line "failed" above the errors,
-    at the time it took to fail.
+    dp [Pa], Q [m^3/s], error_Q, time [s]). Markers tell the pressure (2, 10, 40 kPa), colours
+    the fidelity. A point without an error is drawn on a line above the errors, at the time it
+    took: an ``x`` if it failed (Q is NaN), a ``+`` if it converged but has no reference (a
+    Navier-Stokes level whose other levels failed at that pressure: no inertia ratio to judge it).
     """
     return save(draw_tradeoff(rows, shapes), out)
 
@@ -41,17 +42,18 @@ def draw_tradeoff(rows: Sequence, shapes: Sequence[str]):
             color = _COLORS.get(rs[0].fidelity, "tab:green")
             ax.plot(t, e, "-", color=color, alpha=0.25)
             for r, ti, ei in zip(rs, t, e):
-                ok = np.isfinite(r.error_Q)
+                ok, failed = np.isfinite(r.error_Q), not np.isfinite(r.Q)
                 ax.scatter(
                     ti,
                     ei,
-                    marker=_MARKERS.get(r.dp, "D") if ok else "x",  # x is kept for failures
+                    marker=_MARKERS.get(r.dp, "D") if ok else "x" if failed else "+",  # x, + kept for these
                     color=color,
                     alpha=min(1.0, 0.4 + 0.2 * max(r.level, 0)),
                 )
                 if not ok:
+                    what = "failed" if failed else "converged, no reference"
                     ax.annotate(
-                        f"{rung} failed at {r.dp / 1e3:g} kPa",
+                        f"{rung} {what} at {r.dp / 1e3:g} kPa",
                         (ti, ei),
                         fontsize=7,
                         xytext=(-5, -4 - 9 * max(r.level, 0)),
@@ -70,6 +72,6 @@ def draw_tradeoff(rows: Sequence, shapes: Sequence[str]):
         ax.set_yscale("log")
         ax.set_xlabel("wall time per point [s]")
         ax.set_ylabel("relative error in Q")
-        ax.set_title(f"{shape} [12]: error vs cost (markers: o 2, s 10, ^ 40 kPa; x failed)", fontsize=9)
+        ax.set_title(f"{shape} [12]: error vs cost (markers: o 2, s 10, ^ 40 kPa; x failed, + unjudged)", fontsize=9)
         ax.grid(alpha=0.3, which="both")
     return fig

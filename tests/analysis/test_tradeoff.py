@@ -162,9 +162,45 @@ def test_navier_stokes_levels_are_judged_against_the_reference_times_the_other_l
     assert lub.reference == "stokes L0,L1,L2,L3"  # the other rungs are unchanged
 
 
+def test_a_failed_finer_navier_stokes_level_leaves_the_ratio_to_a_converged_coarser_one(study):
+    """Levels 0-2, level 2 failed at the last pressure, level 1 converged there: level 0 is judged
+    against level 1's inertia ratio there (finite), against level 2's elsewhere; where every
+    other level failed (level 1 at its last pressure, had level 0 failed too) there is no
+    ratio: level 2 converged at 40 kPa with levels 0-1 failed has a row with a NaN error, and its
+    rung's worst error is infinite (unjudged is not within budget)."""
+    ratio = {0: 0.90, 1: 0.92, 2: 0.93}
+    with h5py.File(study, "a") as f:
+        for lv, r in ratio.items():
+            q = r * q_at(lv)
+            if lv == 2:
+                q[-1] = np.nan
+            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    rows, _ = analyse(study)
+    r0 = {r.dp: r for r in rows if r.rung == "navier-stokes_L0"}
+    assert r0[DP[0]].reference.endswith("x NS/Stokes L2")
+    assert r0[DP[-1]].reference.endswith("x NS/Stokes L1")
+    # the Stokes reference without level 0 is the exact limit of the power law
+    expected = q_at(0)[-1] * ratio[0] / (Q_INF * DP[-1] / DP[0] * ratio[1]) - 1
+    assert r0[DP[-1]].error_Q == pytest.approx(abs(expected), rel=1e-8)
+    assert math.isfinite(summary(rows)["rectangular"]["navier-stokes_L0"]["error"])
+
+    with h5py.File(study, "a") as f:  # now levels 0-1 failed at 40 kPa and level 2 converged
+        for lv, r in ratio.items():
+            del f[f"runs/s/k/navier-stokes_L{lv}"]
+            q = r * q_at(lv)
+            q[-1] = q[-1] if lv == 2 else np.nan
+            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    rows, _ = analyse(study)
+    r2 = next(r for r in rows if r.rung == "navier-stokes_L2" and r.dp == DP[-1])
+    assert math.isfinite(r2.Q) and math.isnan(r2.error_Q)
+    assert math.isinf(summary(rows)["rectangular"]["navier-stokes_L2"]["error"])
+
+
 def test_the_figure_shows_failed_points_above_the_errors(study):
     """A failed point has no error but is not left out of the figure: an ``x`` at the time it
-    took, a factor `FAILED_ABOVE` above the panel's largest error, named in a label."""
+    took, a factor `FAILED_ABOVE` above the panel's largest error, named in a label; a converged
+    point without a reference (level 0, whose other level failed there) is a ``+`` on that line,
+    not called failed."""
     from fsi_knot.viz.tradeoff import FAILED_ABOVE, draw_tradeoff
 
     with h5py.File(study, "a") as f:
@@ -183,6 +219,20 @@ def test_the_figure_shows_failed_points_above_the_errors(study):
         assert np.any(np.all(np.isclose(drawn, [r.time, top]), axis=1))
     labels = [t.get_text() for t in ax.texts]
     assert f"navier-stokes_L1 failed at {DP[-1] / 1e3:g} kPa" in labels
+    assert f"navier-stokes_L0 converged, no reference at {DP[-1] / 1e3:g} kPa" in labels
+    assert not any(t.startswith("navier-stokes_L0 failed") for t in labels)
+    from matplotlib.markers import MarkerStyle
+
+    def marker_path(m):
+        style = MarkerStyle(m)
+        return style.get_path().transformed(style.get_transform()).vertices
+
+    on_top = {}  # marker -> number of points drawn on the line above the errors
+    for c in ax.collections:
+        if np.allclose(c.get_offsets()[:, 1], top):
+            m = next(m for m in "x+" if np.allclose(c.get_paths()[0].vertices, marker_path(m)))
+            on_top[m] = on_top.get(m, 0) + 1
+    assert on_top == {"x": 1, "+": 1}  # level 1 failed; level 0 converged there, unjudged
     assert "navier-stokes_L1" in labels  # its rung label sits on its last finite point
 
 
