@@ -110,6 +110,20 @@ def q_at(level, p=2.0):
     return power_law(H[level], p) * DP / DP[0]
 
 
+def write_ns_levels(path, ratio, failed_last=()):
+    """Navier-Stokes runs at the levels of ``ratio`` ({level: Q_NS/Q_S}) on the Stokes meshes,
+    replacing any there; the levels in ``failed_last`` failed (NaN) at the last pressure."""
+    with h5py.File(path, "a") as f:
+        for lv, r in ratio.items():
+            name = f"runs/s/k/navier-stokes_L{lv}"
+            if name in f:
+                del f[name]
+            q = r * q_at(lv)
+            if lv in failed_last:
+                q[-1] = np.nan
+            write_run(f, name, "navier-stokes", lv, q, DP, h=H[lv])
+
+
 @pytest.fixture
 def study(tmp_path):
     path = tmp_path / "t.h5"
@@ -143,12 +157,7 @@ def test_navier_stokes_levels_are_judged_against_the_reference_times_the_other_l
     level, so its error is its own discretisation error plus the ratio's change between levels.
     A failed point (NaN) makes the rung's summary error infinite, not small."""
     ratio = {0: 0.90, 1: 0.92}
-    with h5py.File(study, "a") as f:
-        for lv, r in ratio.items():
-            q = r * q_at(lv)
-            if lv == 1:
-                q[-1] = np.nan
-            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    write_ns_levels(study, ratio, failed_last=(1,))
     rows, _ = analyse(study)
     for lv, other in ((0, 1), (1, 0)):
         r = next(r for r in rows if r.rung == f"navier-stokes_L{lv}" and r.dp == DP[0])
@@ -169,12 +178,7 @@ def test_a_failed_finer_navier_stokes_level_leaves_the_ratio_to_a_converged_coar
     ratio: level 2 converged at 40 kPa with levels 0-1 failed has a row with a NaN error, and its
     rung's worst error is infinite (unjudged is not within budget)."""
     ratio = {0: 0.90, 1: 0.92, 2: 0.93}
-    with h5py.File(study, "a") as f:
-        for lv, r in ratio.items():
-            q = r * q_at(lv)
-            if lv == 2:
-                q[-1] = np.nan
-            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    write_ns_levels(study, ratio, failed_last=(2,))
     rows, _ = analyse(study)
     r0 = {r.dp: r for r in rows if r.rung == "navier-stokes_L0"}
     assert r0[DP[0]].reference.endswith("x NS/Stokes L2")
@@ -184,12 +188,7 @@ def test_a_failed_finer_navier_stokes_level_leaves_the_ratio_to_a_converged_coar
     assert r0[DP[-1]].error_Q == pytest.approx(abs(expected), rel=1e-8)
     assert math.isfinite(summary(rows)["rectangular"]["navier-stokes_L0"]["error"])
 
-    with h5py.File(study, "a") as f:  # now levels 0-1 failed at 40 kPa and level 2 converged
-        for lv, r in ratio.items():
-            del f[f"runs/s/k/navier-stokes_L{lv}"]
-            q = r * q_at(lv)
-            q[-1] = q[-1] if lv == 2 else np.nan
-            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    write_ns_levels(study, ratio, failed_last=(0, 1))  # now level 2 converged at 40 kPa, levels 0-1 failed
     rows, _ = analyse(study)
     r2 = next(r for r in rows if r.rung == "navier-stokes_L2" and r.dp == DP[-1])
     assert math.isfinite(r2.Q) and math.isnan(r2.error_Q)
@@ -203,11 +202,7 @@ def test_the_figure_shows_failed_points_above_the_errors(study):
     not called failed."""
     from fsi_knot.viz.tradeoff import FAILED_ABOVE, draw_tradeoff
 
-    with h5py.File(study, "a") as f:
-        for lv in (0, 1):
-            q = 0.9 * q_at(lv)
-            q[-1] = np.nan if lv == 1 else q[-1]
-            write_run(f, f"runs/s/k/navier-stokes_L{lv}", "navier-stokes", lv, q, DP, h=H[lv])
+    write_ns_levels(study, {0: 0.9, 1: 0.9}, failed_last=(1,))
     rows, _ = analyse(study)
     failed = [r for r in rows if not np.isfinite(r.error_Q)]
     assert failed  # the NaN point (and level 0's, whose reference there is NaN)
