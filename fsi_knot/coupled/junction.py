@@ -19,6 +19,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -270,7 +271,14 @@ class CoupledJunction:
         # linear in s = |dp|^(1/3) (the tension-dominated scaling zeta ~ dp^(1/3))
         return self.bounds.project(z1 + (z1 - z2) / (s1 - s2) * (s - s1))
 
-    def solve(self, dp: float, callback=None, checkpoint=None, first_failed: bool = False) -> PointResult:
+    def solve(
+        self,
+        dp: float,
+        callback=None,
+        checkpoint=None,
+        first_failed: bool = False,
+        sequence: Sequence[float] = (),
+    ) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
 
         A point that fails from the predictor is retried by continuation: ``4**k`` pressure
@@ -280,49 +288,73 @@ class CoupledJunction:
         (`Fluid.persist`) and no halved coupling steps (`CouplingOptions.retreats`); the sub-steps
         have both (docs/models.md, "Cost of a failure").
 
-        ``checkpoint(points)``, if given, is called after every converged attempt, sub-steps
-        included, and once after a failed first attempt, before its sub-steps, with the
-        predictor's converged states [(dp, deflection dofs), ...] (what `seed` takes): a point
-        killed in its sub-steps resumes from the last of them and skips the first attempt.
-        ``first_failed`` says that its first attempt is known to have failed (a resumed point
-        whose checkpoint holds sub-steps, `RunWriter.in_substeps`): the sub-steps start at once.
+        ``checkpoint(points, sequence)``, if given, is called after every converged attempt,
+        sub-steps included, and once after a failed first attempt, before its sub-steps, with the
+        predictor's converged states [(dp, deflection dofs), ...] (what `seed` takes) and the
+        sub-step sequence being run (its stages in Pa, ending with ``dp``; ``()`` outside
+        sub-steps): a point killed in its sub-steps resumes from the last of them and skips the
+        first attempt. ``first_failed`` says that its first attempt is known to have failed (a
+        resumed point whose checkpoint holds sub-steps, `RunWriter.in_substeps`): the sub-steps
+        start at once, with the stages of ``sequence`` (the interrupted one, `RunWriter.sequence`)
+        beyond the last converged state, so the resumed point takes the path an uninterrupted run
+        would have taken; then, if those fail, the longer sequences as usual.
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
         retry = dp != 0 and self.scene.numerics.substeps > 0
+        mark = None if checkpoint is None else (lambda states: checkpoint(states, ()))
         if retry and first_failed:
             first = PointResult(dp=float(dp), message="failed before the interruption (not repeated)")
             log.info("dp = %g Pa: resuming its pressure sub-steps (the first attempt failed before)", dp)
         else:
-            first = self._solve_point(dp, callback, full=not retry, checkpoint=checkpoint)
+            first = self._solve_point(dp, callback, full=not retry, checkpoint=mark)
         if first.converged or not retry:
             return first
-        if checkpoint is not None and not first_failed:
+        if mark is not None and not first_failed:
             # the same states, now taken while solving this point: a kill in the sub-steps below
             # resumes them without repeating this failed attempt (`RunWriter.in_substeps`)
-            checkpoint(list(self._converged))
+            mark(list(self._converged))
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
         a = max(done, default=0.0)
-        notes = []
+        plan = []  # (the sequence, its stages still to solve)
+        resumed = np.asarray(sequence, float) if first_failed else np.empty(0)
+        if resumed.size and math.isclose(resumed[-1], dp, rel_tol=1e-12):
+            plan.append((resumed, [s for s in resumed if abs(s) > a * (1 + 1e-12)]))
+        elif resumed.size:
+            log.warning("dp = %g Pa: the interrupted sub-steps %s do not end at it; ignored", dp, resumed)
         for k in range(1, self.scene.numerics.substeps + 1):
             n = 4**k
+            if plan and n <= len(plan[0][0]):
+                continue  # the resumed sequence had as many stages or more
             # geometric from the anchor (or from |dp|/1e3, where the response is near linear)
             stages = (
                 np.geomspace(a, abs(dp), n + 1)[1:] if a > 1e-3 * abs(dp) else np.geomspace(1e-3 * abs(dp), abs(dp), n)
             ) * np.sign(dp)
+            plan.append((stages, list(stages)))
+        notes = []
+        for stages, todo in plan:
+            n = len(stages)
             self.accelerator = make_accelerator(self.options)  # drop the failed attempt's history
-            log.info("dp = %g Pa: retrying with %d pressure sub-steps from %g Pa", dp, n, a * np.sign(dp))
-            for stage in stages[:-1]:
-                r = self._solve_point(float(stage), checkpoint=checkpoint)
+            if len(todo) < n:
+                log.info("dp = %g Pa: resuming %d of its %d pressure sub-steps at %g Pa", dp, len(todo), n, todo[0])
+            else:
+                log.info("dp = %g Pa: retrying with %d pressure sub-steps from %g Pa", dp, n, a * np.sign(dp))
+            seq = tuple(float(s) for s in stages)
+            step = None if checkpoint is None else (lambda states, seq=seq: checkpoint(states, seq))
+            for stage in todo[:-1]:
+                r = self._solve_point(float(stage), checkpoint=step)
                 if not r.converged:
                     notes.append(f"{n} sub-steps failed at {stage:.4g} Pa ({r.message})")
                     break
             else:
-                r = self._solve_point(dp, callback, checkpoint=checkpoint)
+                r = self._solve_point(dp, callback, checkpoint=step)
                 if r.converged:
                     r.substeps = n - 1
-                    r.message = f"converged after {n - 1} pressure sub-steps (first attempt: {first.message})"
+                    resumed_note = f", {len(todo) - 1} of them after the interruption" if len(todo) < n else ""
+                    r.message = (
+                        f"converged after {n - 1} pressure sub-steps{resumed_note} (first attempt: {first.message})"
+                    )
                     r.wall_time = time.perf_counter() - t0
                     log.info("dp = %g Pa: %s", dp, r.message)
                     return r

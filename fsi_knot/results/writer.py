@@ -260,11 +260,20 @@ class RunWriter:
                     del g["history"][k]
         return n
 
-    def checkpoint(self, states: Iterable[tuple[float, np.ndarray]], point: int = -1, elapsed: float = 0.0) -> None:
+    def checkpoint(
+        self,
+        states: Iterable[tuple[float, np.ndarray]],
+        point: int = -1,
+        elapsed: float = 0.0,
+        sequence: Iterable[float] = (),
+    ) -> None:
         """Replace the run's checkpoint with ``states`` = [(dp, deflection dofs), ...], the
         junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``), taken while
-        solving point ``point`` after ``elapsed`` s of wall time on it (see `carried_time`)."""
+        solving point ``point`` after ``elapsed`` s of wall time on it (see `carried_time`), in the
+        pressure sub-step ``sequence`` [Pa] (its stages, the point's own pressure last; empty
+        outside sub-steps; see `sequence`)."""
         states = list(states)
+        sequence = np.asarray(list(sequence), float)
         if not states:
             return
         dp = np.array([d for d, _ in states], float)
@@ -282,6 +291,10 @@ class RunWriter:
                 ds.resize(d.shape)
                 ds[...] = d
             c.attrs["point"], c.attrs["elapsed"] = int(point), float(elapsed)
+            if sequence.size:
+                c.attrs["sequence"] = sequence
+            elif "sequence" in c.attrs:
+                del c.attrs["sequence"]
 
     def carried_time(self, point: int) -> float:
         """Wall time [s] already spent on point ``point`` before the study was killed: the
@@ -301,6 +314,16 @@ class RunWriter:
             if c is None or "dp" not in c:
                 return False
             return not bool(np.any(np.isclose(np.asarray(c["dp"]), dp, rtol=1e-12, atol=0.0)))
+
+    def sequence(self, point: int) -> tuple[float, ...]:
+        """The pressure sub-step sequence [Pa] point ``point`` was in when the checkpoint was taken
+        while solving it (its stages, the point's pressure last), or ``()``: none recorded, or the
+        checkpoint is another point's (`CoupledJunction.solve`'s ``sequence``)."""
+        with self._open() as f:
+            c = self._checkpoint_of(f, point)
+            if c is None or "sequence" not in c.attrs:
+                return ()
+            return tuple(float(v) for v in np.atleast_1d(c.attrs["sequence"]))
 
     def _checkpoint_of(self, f: h5py.File, point: int) -> h5py.Group | None:
         """The run's checkpoint group if it was taken while solving point ``point``, else None."""

@@ -130,16 +130,19 @@ def run_coupled(
             carried = w.carried_time(i) if root and i == n0 else 0.0
             # killed in its sub-steps: its first attempt failed then, do not repeat it
             first_failed = comm.bcast(bool(root and i == n0 and w.in_substeps(i, dp)), root=0)
+            # and in which sub-step sequence: its remaining stages come first
+            sequence = comm.bcast(w.sequence(i) if root and first_failed else (), root=0)
             t0 = time.perf_counter()
 
-            def checkpoint(states, i=i, t0=t0, carried=carried):
-                w.checkpoint(states, point=i, elapsed=carried + time.perf_counter() - t0)
+            def checkpoint(states, sequence, i=i, t0=t0, carried=carried):
+                w.checkpoint(states, point=i, elapsed=carried + time.perf_counter() - t0, sequence=sequence)
 
             r = junction.solve(
                 dp,
                 callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None,
                 checkpoint=checkpoint if root else None,
                 first_failed=first_failed,
+                sequence=sequence,
             )
             if carried:
                 r.wall_time += carried

@@ -376,13 +376,20 @@ def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_l
     own sub-steps there (the point killed in flight resumes from 20 kPa, not from 10 kPa) and
     reaches the same point."""
     j = CoupledJunction(scene())
-    saved = []
-    assert j.solve(10e3, checkpoint=saved.append).converged
+    saved, sequences = [], []
+
+    def keep(states, sequence):
+        saved.append(states)
+        sequences.append(sequence)
+
+    assert j.solve(10e3, checkpoint=keep).converged
     assert [d for d, _ in saved[-1]] == [10e3]
     _failing_from_the_second_iterate(j)
-    done = j.solve(40e3, checkpoint=saved.append)
+    done = j.solve(40e3, checkpoint=keep)
     stages = np.geomspace(10e3, 40e3, 5)[1:]
     assert done.converged and done.substeps == 3
+    # outside sub-steps no sequence; in them, the whole sequence, ending at the point
+    assert sequences[:2] == [(), ()] and all(s == pytest.approx(stages) for s in sequences[2:])
     # after 10 kPa: one state per converged attempt, each appended (at most 4 kept)
     assert [d for d, _ in saved[-1]] == pytest.approx([*stages[:3], 40e3])
     assert [len(s) for s in saved] == [1, 1, 2, 3, 4, 4]
@@ -408,6 +415,46 @@ def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_l
     assert r.converged and r.substeps == 3 and "not repeated" in r.message, r.message
     assert evaluated[0][0] == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # no 40 kPa attempt first
     assert r.Q == pytest.approx(done.Q, rel=1e-5)
+
+
+def test_a_point_resumed_in_its_substeps_takes_the_rest_of_the_interrupted_sequence():
+    """Killed after the second of the sub-steps 14.1, 20, 28.3 kPa to 40 kPa and told that
+    sequence, a resumed point solves 28.3 kPa and then 40 kPa (the path the uninterrupted run
+    took), not four new sub-steps from 20 kPa, and reaches the same point; told a sequence that
+    does not end at the point, it ignores it; if the rest of the sequence fails, the longer
+    sequence (16 sub-steps from 20 kPa, with ``numerics.substeps`` = 2) follows."""
+    j = CoupledJunction(scene())
+    assert j.solve(10e3).converged
+    _failing_from_the_second_iterate(j)
+    saved = []
+    done = j.solve(40e3, checkpoint=lambda states, seq: saved.append((states, seq)))
+    stages = tuple(np.geomspace(10e3, 40e3, 5)[1:])
+    after_two, seq = saved[2]  # after the failed attempt, 14.1 and 20 kPa, in the 4-stage sequence
+    assert after_two[-1][0] == pytest.approx(stages[1]) and seq == pytest.approx(stages)
+
+    resumed = CoupledJunction(scene())
+    resumed.seed(after_two)
+    evaluated, _ = _failing_from_the_second_iterate(resumed, at=-1.0)  # no failure: just record
+    r = resumed.solve(40e3, first_failed=True, sequence=seq)
+    assert r.converged and r.substeps == 3, r.message
+    assert "3 pressure sub-steps, 1 of them after the interruption" in r.message, r.message
+    assert sorted({dp for dp, _ in evaluated}) == pytest.approx([stages[2], 40e3])
+    assert r.Q == pytest.approx(done.Q, rel=1e-5)
+
+    other = CoupledJunction(scene())
+    other.seed(after_two)
+    evaluated, _ = _failing_from_the_second_iterate(other, at=-1.0)
+    r = other.solve(40e3, first_failed=True, sequence=(30e3, 35e3))
+    assert r.converged and "after the interruption" not in r.message, r.message
+    assert evaluated[0][0] == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # 4 new ones from 20 kPa
+
+    failing = CoupledJunction(scene(substeps=2))
+    failing.seed(after_two)
+    evaluated, _ = _failing_from_the_second_iterate(failing, at=stages[2], repeat=True)
+    r = failing.solve(40e3, first_failed=True, sequence=seq)
+    assert f"4 sub-steps failed at {stages[2]:.4g} Pa" in r.message, r.message
+    longer = np.geomspace(stages[1], 40e3, 17)[1:]
+    assert [dp for dp, _ in evaluated if dp != stages[2]][0] == pytest.approx(longer[0])
 
 
 def test_sweep_through_zero_starts_the_new_direction_afresh():

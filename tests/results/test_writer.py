@@ -44,7 +44,8 @@ def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_p
     """A run stored without membrane maps still restarts its predictor: `seeds` returns the last
     checkpointed states (sub-steps of a point not stored included), in order, as written; the
     checkpoint is rewritten in place, so a long sweep does not grow the file by a copy per point;
-    a checkpoint with another number of dofs replaces the old one."""
+    a checkpoint with another number of dofs replaces the old one. The sub-step sequence it was
+    taken in is kept for its point, and dropped by a checkpoint taken outside sub-steps."""
     path = tmp_path / "r.h5"
     create_store(path, {"study": "", "study_name": "t"})
     w = RunWriter(path, "runs/s/k12/stokes_L0")
@@ -67,6 +68,11 @@ def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_p
     assert w.carried_time(0) == 0.0  # a checkpoint without its point says nothing was carried
     w.checkpoint(states[2:6], point=3, elapsed=12.5)
     assert w.carried_time(3) == 12.5 and w.carried_time(4) == 0.0
+    assert w.sequence(3) == ()  # written outside sub-steps
+    w.checkpoint(states[2:6], point=3, elapsed=13.0, sequence=[4.5e3, 6e3, 8e3])
+    assert w.sequence(3) == (4.5e3, 6e3, 8e3) and w.sequence(2) == ()  # only for its own point
+    w.checkpoint(states[2:6], point=3, elapsed=14.0)  # out of the sub-steps again: the sequence goes
+    assert w.sequence(3) == ()
     w.checkpoint([(7e3, np.ones(3))])
     assert [(d, list(z)) for d, z in w.seeds()] == [(7e3, [1.0, 1.0, 1.0])]
     with h5py.File(path, "r") as f:

@@ -218,8 +218,8 @@ def test_a_point_resumed_from_a_checkpoint_counts_the_time_before_the_kill(tmp_p
 @pytest.mark.fem
 def test_a_point_killed_in_its_substeps_resumes_them_without_a_new_first_attempt(tmp_path):
     """A checkpoint taken while solving the last point that holds a state short of it (a
-    sub-step: those follow only a failed first attempt) resumes the sub-steps from there, and the
-    point says its first attempt was not repeated; a checkpoint of the point's own pressure (killed
+    sub-step: those follow only a failed first attempt) resumes the rest of its sub-step sequence
+    from there, and the point says its first attempt was not repeated; a checkpoint of the point's own pressure (killed
     before it was stored) or of an earlier point only reseeds the predictor."""
     from fsi_knot.results.writer import RunWriter
 
@@ -235,14 +235,19 @@ def test_a_point_killed_in_its_substeps_resumes_them_without_a_new_first_attempt
         g.attrs["notes"] = "{}"
     w = RunWriter(out, run)
     assert not w.in_substeps(2, 40e3)  # the finished run's checkpoint: point 2 and its own state
-    w.checkpoint([(0.0, z[0]), (20e3, z[1]), (30e3, 0.5 * (z[1] + z[2]))], point=2, elapsed=10.0)
+    states = [(0.0, z[0]), (20e3, z[1]), (30e3, 0.5 * (z[1] + z[2]))]
+    w.checkpoint(states, point=2, elapsed=10.0, sequence=(20e3, 30e3, 35e3, 40e3))
     assert w.in_substeps(2, 40e3) and not w.in_substeps(1, 40e3) and not w.in_substeps(2, 30e3)
     run_study(load_study(p), out, resume=True, progress=False)
     with h5py.File(out, "r") as f:
         g = f[run]
         assert g.attrs["status"] == "done" and g["converged"][2]
-        note = json.loads(g.attrs["notes"])["2"]  # 4 sub-steps from 30 kPa, no first attempt at 40 kPa
-        assert "converged after 3 pressure sub-steps (first attempt: failed before the interruption" in note
+        # the rest of the interrupted sequence (35 kPa, then 40 kPa), no first attempt at 40 kPa
+        note = json.loads(g.attrs["notes"])["2"]
+        assert (
+            "converged after 3 pressure sub-steps, 1 of them after the interruption (first attempt: failed before "
+            "the interruption" in note
+        ), note
         assert g["Q"][2] == pytest.approx(before[run]["Q"][2], rel=1e-5)
 
 
