@@ -161,7 +161,7 @@ def with_inertia(scene: Scene, cands: list[dict]) -> list[dict]:
     `NS_TIME_FACTOR` its time. When a measured Navier-Stokes level failed (an infinite error: a
     point of the trade-off ladder whose steady solution was not found), no other level is
     estimated: whether a finer level converges there is not known from a coarser one (on the
-    conforming junction level 2 converged at 28.3 kPa where level 1 failed), and an estimate
+    conforming junction level 2 converged at 40 kPa where levels 0-1 failed), and an estimate
     would claim it (docs/models.md, "Speed and accuracy")."""
     from .validity import inertia_effect, inertia_shapes, reduced_reynolds
 

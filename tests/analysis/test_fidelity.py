@@ -85,8 +85,9 @@ def test_measured_navier_stokes_rungs_replace_the_estimated_ones():
 
 def test_a_failed_navier_stokes_level_stops_the_estimates_of_the_others():
     """The conforming ladder at 40 kPa: both measured Navier-Stokes levels failed (infinite error).
-    No finer level is estimated from Stokes (the steady branch ended, not the mesh), so no rung
-    meets 2 % and the most accurate one is taken, with a warning in the reason."""
+    No finer level is estimated from Stokes (a coarser level's failure does not tell whether a
+    finer one converges: level 2 did), so no rung meets 2 % and the most accurate one is taken,
+    with a warning in the reason."""
     data = {
         "conforming": {
             **SUMMARY["conforming"],
