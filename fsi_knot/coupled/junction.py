@@ -303,7 +303,12 @@ class CoupledJunction:
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
         retry = dp != 0 and self.scene.numerics.substeps > 0
-        mark = None if checkpoint is None else (lambda states: checkpoint(states, ()))
+
+        def marked(seq: tuple[float, ...]):
+            # the caller's checkpoint, told the sub-step sequence its states were taken in
+            return None if checkpoint is None else (lambda states: checkpoint(states, seq))
+
+        mark = marked(())
         if retry and first_failed:
             first = PointResult(dp=float(dp), message="failed before the interruption (not repeated)")
             log.info("dp = %g Pa: resuming its pressure sub-steps (the first attempt failed before)", dp)
@@ -340,8 +345,7 @@ class CoupledJunction:
                 log.info("dp = %g Pa: resuming %d of its %d pressure sub-steps at %g Pa", dp, len(todo), n, todo[0])
             else:
                 log.info("dp = %g Pa: retrying with %d pressure sub-steps from %g Pa", dp, n, a * np.sign(dp))
-            seq = tuple(float(s) for s in stages)
-            step = None if checkpoint is None else (lambda states, seq=seq: checkpoint(states, seq))
+            step = marked(tuple(float(s) for s in stages))
             for stage in todo[:-1]:
                 r = self._solve_point(float(stage), checkpoint=step)
                 if not r.converged:
