@@ -417,6 +417,16 @@ def test_the_checkpoint_holds_the_substeps_and_a_resumed_point_starts_from_the_l
     assert r.Q == pytest.approx(done.Q, rel=1e-5)
 
 
+def _resumed_from(states, at=-1.0, repeat=False, **num):
+    """A fresh junction seeded with the checkpointed ``states``, and the list of the (dp,
+    deflection) its map is evaluated at (failing as `_failing_from_the_second_iterate` says; the
+    default ``at`` is never evaluated: nothing fails)."""
+    j = CoupledJunction(scene(**num))
+    j.seed(states)
+    evaluated, _ = _failing_from_the_second_iterate(j, at=at, repeat=repeat)
+    return j, evaluated
+
+
 def test_a_point_resumed_in_its_substeps_takes_the_rest_of_the_interrupted_sequence():
     """Killed after the second of the sub-steps 14.1, 20, 28.3 kPa to 40 kPa and told that
     sequence, a resumed point solves 28.3 kPa and then 40 kPa (the path the uninterrupted run
@@ -432,25 +442,19 @@ def test_a_point_resumed_in_its_substeps_takes_the_rest_of_the_interrupted_seque
     after_two, seq = saved[2]  # after the failed attempt, 14.1 and 20 kPa, in the 4-stage sequence
     assert after_two[-1][0] == pytest.approx(stages[1]) and seq == pytest.approx(stages)
 
-    resumed = CoupledJunction(scene())
-    resumed.seed(after_two)
-    evaluated, _ = _failing_from_the_second_iterate(resumed, at=-1.0)  # no failure: just record
+    resumed, evaluated = _resumed_from(after_two)
     r = resumed.solve(40e3, first_failed=True, sequence=seq)
     assert r.converged and r.substeps == 3, r.message
     assert "3 pressure sub-steps, 1 of them after the interruption" in r.message, r.message
     assert sorted({dp for dp, _ in evaluated}) == pytest.approx([stages[2], 40e3])
     assert r.Q == pytest.approx(done.Q, rel=1e-5)
 
-    other = CoupledJunction(scene())
-    other.seed(after_two)
-    evaluated, _ = _failing_from_the_second_iterate(other, at=-1.0)
+    other, evaluated = _resumed_from(after_two)
     r = other.solve(40e3, first_failed=True, sequence=(30e3, 35e3))
     assert r.converged and "after the interruption" not in r.message, r.message
     assert evaluated[0][0] == pytest.approx(np.geomspace(stages[1], 40e3, 5)[1])  # 4 new ones from 20 kPa
 
-    failing = CoupledJunction(scene(substeps=2))
-    failing.seed(after_two)
-    evaluated, _ = _failing_from_the_second_iterate(failing, at=stages[2], repeat=True)
+    failing, evaluated = _resumed_from(after_two, at=stages[2], repeat=True, substeps=2)
     r = failing.solve(40e3, first_failed=True, sequence=seq)
     assert f"4 sub-steps failed at {stages[2]:.4g} Pa" in r.message, r.message
     longer = np.geomspace(stages[1], 40e3, 17)[1:]
