@@ -371,6 +371,9 @@ class Numerics(Validated):
     tol: float = quantity(1e-6, U.DIMENSIONLESS, gt=0.0, lt=0.1, doc="coupling tolerance")
     max_iterations: int = integer(60, ge=1, le=10000, doc="coupling iterations per point")
     substeps: int = integer(1, ge=0, le=3, doc="failed point: retry levels of pressure sub-stepping (4^k steps)")
+    ns_retry: str = choice(
+        "unsteady", ("unsteady", "substeps"), "navier-stokes: a failed first attempt continues in time or in dp"
+    )
     omega: float = quantity(0.5, U.DIMENSIONLESS, gt=0.0, le=1.5, doc="(initial) relaxation")
     reuse: int = integer(8, ge=0, le=100, doc="IQN-ILS: previous points whose history is kept")
     stokes_solver: str = choice("auto", STOKES_SOLVERS, "Stokes linear solver (auto: LU below 150k dofs)")

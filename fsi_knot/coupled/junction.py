@@ -324,9 +324,19 @@ class CoupledJunction:
 
     def solve(self, dp: float, callback=None, checkpoint=None, first_failed: bool = False, sequence=()) -> PointResult:
         """`solve_steady`; where the Navier-Stokes rung finds no steady point, the unsteady one
-        (`fsi_knot.coupled.unsteady.solve_unsteady`: the time-mean flow)."""
-        r = self.solve_steady(dp, callback, checkpoint, first_failed, sequence)
-        if not r.converged and self.fluid.name == "navier-stokes" and dp != 0:
+        (`fsi_knot.coupled.unsteady.solve_unsteady`: the time-mean flow).
+
+        With ``numerics.ns_retry = "unsteady"`` (the default) a Navier-Stokes point whose first
+        attempt fails goes to the unsteady rung at once, without pressure sub-steps: the
+        integration in time from the nearest converged point is the continuation (it ends on the
+        steady point where the transient relaxes onto one, `solve_unsteady`'s probe), and it picks
+        the branch the flow takes where steady branches co-exist. Measured on the conforming
+        junction (NS, neo-Hookean, compliant walls, level 0): the 24 kPa point's four sub-steps took
+        1531 s (docs/models/unsteady.md, "Cost")."""
+        ns = self.fluid.name == "navier-stokes" and dp != 0
+        in_time = ns and self.scene.numerics.ns_retry == "unsteady"
+        r = self.solve_steady(dp, callback, checkpoint, first_failed, sequence, substeps=0 if in_time else None)
+        if not r.converged and ns:
             from .unsteady import solve_unsteady
 
             r = solve_unsteady(self, dp, steady=r)
@@ -339,6 +349,7 @@ class CoupledJunction:
         checkpoint=None,
         first_failed: bool = False,
         sequence: Sequence[float] = (),
+        substeps: int | None = None,
     ) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
 
@@ -359,28 +370,38 @@ class CoupledJunction:
         start at once, with the stages of ``sequence`` (the interrupted one, `RunWriter.sequence`)
         beyond the last converged state, so the resumed point takes the path an uninterrupted run
         would have taken; then, if those fail, the longer sequences as usual.
+
+        ``substeps``: the sub-step levels (default ``numerics.substeps``); 0 with a Navier-Stokes
+        fluid means that the unsteady rung follows a failure (`solve`): the first attempt then
+        fails fast too, is checkpointed, and is not repeated on resume (``first_failed``).
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
-        retry = dp != 0 and self.scene.numerics.substeps > 0
+        levels = self.scene.numerics.substeps if substeps is None else int(substeps)
+        then_unsteady = substeps == 0 and self.fluid.name == "navier-stokes" and dp != 0
+        retry = dp != 0 and levels > 0
+        fast = retry or then_unsteady
 
         def marked(seq: tuple[float, ...]):
             # the caller's checkpoint, told the sub-step sequence its states were taken in
             return None if checkpoint is None else (lambda states: checkpoint(states, seq))
 
         mark = marked(())
-        if retry and first_failed:
+        if fast and first_failed:
             first = PointResult(dp=float(dp), message="failed before the interruption (not repeated)")
-            log.info("dp = %g Pa: resuming its pressure sub-steps (the first attempt failed before)", dp)
+            what = "the unsteady rung" if then_unsteady else "its pressure sub-steps"
+            log.info("dp = %g Pa: resuming %s (the first attempt failed before)", dp, what)
         else:
-            first = self._solve_point(dp, callback, full=not retry, checkpoint=mark)
-        if first.converged or not retry:
+            first = self._solve_point(dp, callback, full=not fast, checkpoint=mark)
+        if first.converged or not fast:
             return first
         if mark is not None and not first_failed:
             # the same states, now taken while solving this point: a kill in the sub-steps below
             # resumes them without repeating this failed attempt (`RunWriter.in_substeps`)
             mark(list(self._converged))
+        if not retry:
+            return first
         done = [abs(d) for d, _ in self._converged if np.sign(d) == np.sign(dp) and abs(d) < abs(dp)]
         a = max(done, default=0.0)
         plan = []  # (the sequence, its stages still to solve)

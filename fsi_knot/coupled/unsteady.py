@@ -36,6 +36,9 @@ the coupled junction in time at the applied pressure ``dp``:
   has converged when the deflection has (`UnsteadyOptions.tol`) and both channels' step
   residuals are at their tolerance. A step that does not converge is taken
   again with half the step (`halvings`), else the point fails.
+* **Steps**: `UnsteadyOptions.dt`, doubled up to `dt_max` while the estimated local error of Q
+  (`step_error`, Milne's device) stays below `time_tol`/8 and halved back above `time_tol`
+  (`next_step`; docs/models/unsteady.md, "Step size").
 * **When to stop** (after every step, windows of `UnsteadyOptions.window` seconds):
   *settled*: Q of the last `settle_steps` steps within `settle_tol` of the last (a steady state,
   reached by the transient: ``unsteady`` False, Q that steady state's); *steady*: the steady
@@ -85,6 +88,16 @@ class UnsteadyOptions:
     """Options of the unsteady coupled point (SI; solver internals, module docstring)."""
 
     dt: float = 1e-4  # time step (s): 30-70 steps per period of the 3-7 ms the flow shows
+    # the step grows (doubling, at most to dt_max, after `hold` steps at one size, once the
+    # pressure ramp is over) while the estimated local error of Q per step, `step_error`, stays
+    # below time_tol/8 (a doubled step has 8 times BDF2's local error), and halves back (not below
+    # dt) above time_tol: a relaxation onto a steady flow is then taken in steps of dt_max (its
+    # limit does not depend on the step), an oscillation in steps that resolve it. dt_max = dt:
+    # fixed steps. Each change of step renews both channels' Jacobians (twice: BDF2's variable-
+    # step coefficients change again at the next step), hence `hold`
+    dt_max: float = 4e-4  # at least two steps per `probe_window`
+    time_tol: float = 2e-5
+    hold: int = 10
     t_max: float = 60e-3  # the most time integrated (s)
     window: float = 15e-3  # averaging window (s)
     periods: float = 2.0  # a window must hold this many periods of the dominant frequency
@@ -141,6 +154,12 @@ class UnsteadyOptions:
                 raise InputError(f"unsteady {name} = {getattr(self, name)!r}: must be > 0")
         if self.t_max < self.dt:
             raise InputError(f"unsteady t_max = {self.t_max:g} s: at least dt = {self.dt:g} s")
+        if not self.dt_max >= self.dt:
+            raise InputError(f"unsteady dt_max = {self.dt_max!r} s: at least dt = {self.dt:g} s")
+        if not self.time_tol > 0:
+            raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
+        if self.hold < 3:
+            raise InputError(f"unsteady hold = {self.hold!r}: at least 3 steps")
 
 
 def membrane_frequency(membrane, width: float, density: float = 965.0) -> float:
@@ -486,8 +505,9 @@ def integrate_unsteady(
             ufluid.use_inertia(junction.network, junction.geom.margin)
         _place(junction, x)
         ufluid.start()
+        dt_now, since = opt.dt, 0
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
-            h = min(opt.dt, opt.t_max - ufluid.channels["upper"].t)
+            h = planned = min(dt_now, opt.t_max - ufluid.channels["upper"].t)
             saved = (ufluid.history(), junction.membrane.state())
             for _ in range(opt.halvings + 1):
                 ufluid.begin_step(h)
@@ -518,6 +538,8 @@ def integrate_unsteady(
             else:
                 status = "failed"
                 break
+            if h < planned * (1 - 1e-9):
+                dt_now, since = h, 0  # a halved step: go on at it
             net = fp.output[0]
             ufluid.end_step(net.Q)
             its_total += fp.iterations
@@ -532,6 +554,10 @@ def integrate_unsteady(
             run.jacobians.append(sum(uc.jacobians for uc in ufluid.channels.values()))
             if progress is not None:
                 progress(len(run.t), t, net.Q)
+            dt_new, since = next_step(run.t, run.Q, h, since, opt.ramp, opt)
+            if dt_new != dt_now and h == dt_now:
+                log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms", dp, dt_now, dt_new, 1e3 * t)
+                dt_now = dt_new
             status = _stop(run, opt)
             if status:
                 break
@@ -675,6 +701,37 @@ def _probe_steady(junction, ufluid, steady_fluid, dp: float, x: np.ndarray, call
     ufluid.restore(saved[0])
     junction.membrane.restore(saved[1])
     return None
+
+
+def step_error(t, Q) -> float:
+    """Estimated local error of the last step's Q, relative to it: Milne's device for BDF2 with
+    the quadratic predictor through the three steps before it, ``(2/11) |Q - Q_pred| / |Q|``
+    (BDF2's error constant 2/9 against the extrapolation's 1, for equal steps; a fair estimate
+    for steps that change by at most a factor 2). NaN with fewer than four steps."""
+    if len(t) < 4:
+        return math.nan
+    hist = [(t[-2 - k], np.array([Q[-2 - k]])) for k in range(3)]
+    pred = float(_extrapolate(hist, t[-1])[0])
+    return 2.0 / 11.0 * abs(Q[-1] - pred) / max(abs(Q[-1]), 1e-300)
+
+
+def next_step(t, Q, h: float, since: int, t_steady: float, opt: UnsteadyOptions) -> tuple[float, int]:
+    """The next step size and the steps taken at it: ``(h', since')`` after a step of ``h`` (s)
+    taken ``since`` steps after the last change, on the series ``t, Q`` (`UnsteadyOptions.dt_max`,
+    `time_tol`, `hold`): halved when the last step's error estimate exceeds ``time_tol``, doubled
+    when that of each of the last ``hold`` steps is below an eighth of it. ``t_steady``: the time
+    the applied pressure stops changing (the ramp's end), before which the step stays."""
+    err = step_error(t, Q)
+    if not math.isfinite(err) or t[-1] < t_steady:
+        return h, since + 1
+    if err > opt.time_tol and h > opt.dt * (1 + 1e-9):
+        return max(0.5 * h, opt.dt), 0
+    if since + 1 >= opt.hold and 2.0 * h <= opt.dt_max * (1 + 1e-9):
+        # over the last `hold` steps (an oscillation's estimate passes through 0 twice a period)
+        worst = max(step_error(t[: len(t) - k], Q[: len(Q) - k]) for k in range(min(opt.hold, len(t) - 3)))
+        if 8.0 * worst <= opt.time_tol:
+            return 2.0 * h, 0
+    return h, since + 1
 
 
 def _extrapolate(history, t: float) -> np.ndarray:

@@ -18,7 +18,7 @@ import geometry.layered as gl
 from fsi_knot.core.params import Channel, Device, Membrane, Numerics
 from fsi_knot.core.scene import Scene
 from fsi_knot.coupled.fluids import LubricationFluid, StokesFluid, junction_geometry
-from fsi_knot.coupled.junction import CoupledJunction
+from fsi_knot.coupled.junction import CoupledJunction, PointResult
 from fsi_knot.coupled.network import JunctionNetwork
 from fsi_knot.fem.compat import MPI, dolfinx, function_space
 from fsi_knot.fem.transfer import PointEvaluator
@@ -407,6 +407,39 @@ def test_a_first_attempt_fails_fast_and_the_substeps_persist():
     at = [x for dp, x in calls if dp == 40e3]
     assert r.converged and "1 coupling step(s) halved" in r.message, r.message
     np.testing.assert_allclose(at[2], 0.5 * (at[0] + at[1]))  # half-way back to the first iterate
+
+
+@pytest.mark.parametrize("retry", ["unsteady", "substeps"])
+def test_a_failed_navier_stokes_first_attempt_goes_to_the_unsteady_rung_without_substeps(monkeypatch, retry):
+    """``numerics.ns_retry``: with "unsteady" a Navier-Stokes point (here the lubrication map
+    named so: only the name decides) whose first attempt fails is handed to the unsteady rung
+    at once: the attempt failed fast (the fluid told so), no sub-step is evaluated, the
+    checkpoint holds the states it started from; resumed (``first_failed``) nothing is evaluated
+    before the unsteady rung. With "substeps" the sub-steps recover the point first."""
+    from fsi_knot.coupled import unsteady
+
+    handed = []
+
+    def spy(junction, dp, steady=None, options=None, progress=None):
+        handed.append((dp, steady.message))
+        return PointResult(dp=dp, converged=True, unsteady=True, message="unsteady")
+
+    monkeypatch.setattr(unsteady, "solve_unsteady", spy)
+    j = CoupledJunction(scene(ns_retry=retry))
+    assert j.solve(10e3).converged
+    j.fluid.name = "navier-stokes"
+    calls, persisted = _failing_from_the_second_iterate(j, fast_only=True)
+    saved = []
+    r = j.solve(40e3, checkpoint=lambda states, seq: saved.append((states, seq)))
+    if retry == "substeps":
+        assert r.converged and r.substeps == 3 and not handed and persisted == [False] + [True] * 4
+        return
+    assert handed and handed[0][0] == 40e3 and "injected" in handed[0][1] and r.unsteady
+    assert persisted == [False] and {dp for dp, _ in calls} == {40e3}
+    assert [d for d, _ in saved[-1][0]] == [10e3] and saved[-1][1] == ()
+    calls.clear()
+    r = j.solve(40e3, first_failed=True)
+    assert calls == [] and len(handed) == 2 and "not repeated" in handed[1][1]
 
 
 def test_a_failed_substep_says_why():

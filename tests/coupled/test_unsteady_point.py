@@ -105,6 +105,55 @@ def test_the_steady_probe_fires_on_a_relaxation_and_never_on_an_oscillation_or_a
     assert math.isnan(first_probe(t[:160], relax[:160], opt, t_since0=t[158] - 3e-3))
 
 
+def test_step_error_is_bdf2s_local_error_on_a_cubic():
+    """Q = 1 + c t^3 on equal steps: the quadratic predictor misses by exactly 6 c h^3 (the
+    third derivative times h^3), so the estimate is (2/11) 6 c h^3 / Q."""
+    c, h = 50.0, 1e-3
+    t = np.arange(1, 6) * h
+    Q = 1 + c * t**3
+    assert us.step_error(t, Q) == pytest.approx(2 / 11 * 6 * c * h**3 / Q[-1], rel=1e-9)
+    assert math.isnan(us.step_error(t[:3], Q[:3]))
+
+
+def steps_on(signal, opt, t_end=0.06, t_steady=0.0):
+    """The step sizes `next_step` picks along ``signal(t)`` (sampled at its own steps)."""
+    t, Q, h, since, sizes = [], [], opt.dt, 0, []
+    while not t or t[-1] < t_end:
+        t.append((t[-1] if t else 0.0) + h)
+        Q.append(signal(t[-1]))
+        sizes.append(h)
+        h, since = us.next_step(t, Q, h, since, t_steady, opt)
+    return np.array(t), np.array(sizes)
+
+
+def relaxation(t):
+    return 1 - 0.08 * math.exp(-t / 5e-3)  # the conforming 30 kPa point's shape
+
+
+def test_the_step_grows_on_a_relaxation_and_stays_on_an_oscillation():
+    """Defaults (1e-4 s doubling to 4e-4 s, local error 2e-5, hold 10 steps): on a relaxation
+    1 - 0.08 exp(-t/5 ms) the step doubles up to dt_max, the first time after `hold` steps; a
+    1 % oscillation at 250 Hz (a 4 ms period: local error about 3e-6 at 1e-4 s, 2e-5 at 2e-4 s)
+    keeps 1e-4 s; one that starts at 30 ms on the relaxed flow shrinks the grown step back to
+    1e-4 s within a period; before the ramp's end (``t_steady``) and with dt_max = dt the step
+    stays."""
+    opt = us.UnsteadyOptions()
+    t, sizes = steps_on(relaxation, opt)
+    assert sizes.max() == pytest.approx(opt.dt_max) and sizes[: opt.hold].max() == opt.dt
+    assert len(t) < 0.06 / opt.dt / 2.5
+    _, sizes = steps_on(lambda t: 1 + 0.01 * math.sin(2 * math.pi * 250 * t), opt)
+    assert np.all(sizes == opt.dt)
+
+    def late(t):
+        return relaxation(t) + (0.01 * math.sin(2 * math.pi * 250 * (t - 0.03)) if t > 0.03 else 0.0)
+
+    t, sizes = steps_on(late, opt, t_end=0.05)
+    assert sizes[t < 0.03].max() == pytest.approx(opt.dt_max)
+    assert np.all(sizes[t > 0.034] == opt.dt)
+    assert np.all(steps_on(relaxation, opt, t_steady=0.07)[1] == opt.dt)
+    assert np.all(steps_on(relaxation, us.UnsteadyOptions(dt_max=1e-4))[1] == 1e-4)
+
+
 def test_inertial_network_is_the_rl_circuit_of_the_lumped_path():
     """The paper's rigid network with two constant meshed resistances: from rest, a pressure step
     drives ``Q(t) = (Δp/R)(1 - exp(-t R/I))`` (R, I the path's resistance and inertance); BDF2
@@ -142,6 +191,10 @@ def test_inertial_network_is_the_rl_circuit_of_the_lumped_path():
 def test_unsteady_options_are_checked():
     with pytest.raises(Exception, match="dt"):
         us.UnsteadyOptions(dt=0.0)
+    with pytest.raises(Exception, match="dt_max"):
+        us.UnsteadyOptions(dt=1e-4, dt_max=5e-5)
+    with pytest.raises(Exception, match="hold"):
+        us.UnsteadyOptions(hold=1)
     with pytest.raises(Exception, match="t_max"):
         us.UnsteadyOptions(t_max=1e-5, dt=1e-4)
 
@@ -149,11 +202,12 @@ def test_unsteady_options_are_checked():
 def fake_junction(fluid: str, converged: bool):
     calls = []
 
-    def solve_steady(dp, callback=None, checkpoint=None, first_failed=False, sequence=()):
-        calls.append(("steady", dp))
+    def solve_steady(dp, callback=None, checkpoint=None, first_failed=False, sequence=(), substeps=None):
+        calls.append(("steady", dp, substeps))
         return PointResult(dp=dp, converged=converged, message="steady attempt")
 
-    return types.SimpleNamespace(fluid=types.SimpleNamespace(name=fluid), solve_steady=solve_steady), calls
+    scene = types.SimpleNamespace(numerics=types.SimpleNamespace(ns_retry="unsteady"))
+    return types.SimpleNamespace(fluid=types.SimpleNamespace(name=fluid), solve_steady=solve_steady, scene=scene), calls
 
 
 @pytest.mark.parametrize(
@@ -172,7 +226,8 @@ def test_a_failed_navier_stokes_point_goes_to_the_unsteady_rung(monkeypatch, flu
     monkeypatch.setattr(us, "solve_unsteady", spy)
     fake, calls = fake_junction(fluid, converged)
     r = CoupledJunction.solve(fake, 3000.0)
-    assert calls == [("steady", 3000.0)]
+    # a Navier-Stokes point continues in time (no pressure sub-steps), other rungs sub-step
+    assert calls == [("steady", 3000.0, 0 if fluid == "navier-stokes" else None)]
     assert (seen == [(3000.0, "steady attempt")]) == unsteady
     assert r.unsteady == unsteady
 
@@ -190,7 +245,9 @@ def test_unsteady_point_settles_on_the_steady_point_at_low_pressure():
     j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
     try:
         assert j.solve_steady(1500.0).converged
-        opt = us.UnsteadyOptions(dt=5e-4, t_max=60e-3, probe_tol=1e-15, relax_tol=1e-15, network_inertia=False)
+        opt = us.UnsteadyOptions(
+            dt=5e-4, dt_max=5e-4, t_max=60e-3, probe_tol=1e-15, relax_tol=1e-15, network_inertia=False
+        )
         r, run = us.integrate_unsteady(j, 2000.0, options=opt)
         assert r.converged and not r.unsteady and run.status == "settled", r.message
         assert r.Q_rms == 0.0 and r.frequency == 0.0 and 0 < r.time_integrated < opt.t_max
@@ -213,7 +270,7 @@ def test_the_probe_hands_a_relaxation_to_the_steady_rung():
     j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
     try:
         assert j.solve_steady(1500.0).converged
-        r, run = us.integrate_unsteady(j, 2000.0, options=us.UnsteadyOptions(dt=5e-4, t_max=60e-3))
+        r, run = us.integrate_unsteady(j, 2000.0, options=us.UnsteadyOptions(dt=5e-4, dt_max=5e-4, t_max=60e-3))
         assert run.status == "steady" and r.converged and not r.unsteady, r.message
         assert 0 < r.time_integrated < 60e-3
     finally:
