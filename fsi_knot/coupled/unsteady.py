@@ -109,7 +109,9 @@ class UnsteadyOptions:
     # this geometric decay predicts is at most `probe_tol` of Q, the steady rung is tried from the
     # transient's state (deflection and flow: the steady Newton's start is then inside its basin,
     # which the continuation in dp missed); a steady solution ends the point. At most one probe per
-    # `probe_every` seconds (a failed probe costs a steady attempt, about a minute at level 0)
+    # `probe_every` seconds, a wait that doubles after each failed probe (a failed probe costs a
+    # steady attempt, one to two minutes at level 0; the conforming 30 kPa point's failed alike,
+    # the lower channel's Newton stopping near a 12.6 kPa drop each time)
     probe_window: float = 1e-3
     probe_tol: float = 5e-3
     probe_every: float = 5e-3
@@ -497,7 +499,7 @@ def integrate_unsteady(
     before = f", from the {run.start_dp:g} Pa point" + before if run.start_dp else ", from rest" + before
     zetas = [(0.0, x.copy())]  # (time, deflection) of the last three steps: the predictor
     fp, its_total, status, msg = None, 0, "t_max", ""
-    steady_point, last_probe = None, -math.inf
+    steady_point, last_probe, wait = None, -math.inf, opt.probe_every
     center = junction._center
     try:
         junction.fluid = ufluid  # the junction's evaluation, on the time integrators
@@ -505,7 +507,10 @@ def integrate_unsteady(
             ufluid.use_inertia(junction.network, junction.geom.margin)
         _place(junction, x)
         ufluid.start()
-        dt_now, since = opt.dt, 0
+        # the step, the steps taken at it, and the largest step allowed: a step that failed to
+        # converge caps the rest of the point at the size that then succeeded (measured, conforming
+        # 30 kPa: 4e-4 s steps failed twice near 11 ms, each failure costing 30 coupling iterations)
+        dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
             h = planned = min(dt_now, opt.t_max - ufluid.channels["upper"].t)
             saved = (ufluid.history(), junction.membrane.state())
@@ -539,7 +544,7 @@ def integrate_unsteady(
                 status = "failed"
                 break
             if h < planned * (1 - 1e-9):
-                dt_now, since = h, 0  # a halved step: go on at it
+                dt_now, since, dt_cap = h, 0, min(dt_cap, h)  # a halved step: go on at it
             net = fp.output[0]
             ufluid.end_step(net.Q)
             its_total += fp.iterations
@@ -554,20 +559,21 @@ def integrate_unsteady(
             run.jacobians.append(sum(uc.jacobians for uc in ufluid.channels.values()))
             if progress is not None:
                 progress(len(run.t), t, net.Q)
-            dt_new, since = next_step(run.t, run.Q, h, since, opt.ramp, opt)
+            dt_new, since = next_step(run.t, run.Q, h, since, opt.ramp, opt, dt_cap)
             if dt_new != dt_now and h == dt_now:
                 log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms", dp, dt_now, dt_new, 1e3 * t)
                 dt_now = dt_new
             status = _stop(run, opt)
             if status:
                 break
-            if t >= last_probe + opt.probe_every and approaching(run.t, run.Q, t - opt.ramp, opt):
+            if t >= last_probe + wait and approaching(run.t, run.Q, t - opt.ramp, opt):
                 last_probe = t
                 steady_point = _probe_steady(junction, ufluid, steady_fluid, dp, fp.x, callback)
                 if steady_point is not None:
                     status = "steady"
                     break
                 _place(junction, fp.x)  # back on the step's geometry (the probe moved the meshes)
+                wait *= 2.0
         else:
             status = "t_max"
         status = status or "t_max"
@@ -715,18 +721,21 @@ def step_error(t, Q) -> float:
     return 2.0 / 11.0 * abs(Q[-1] - pred) / max(abs(Q[-1]), 1e-300)
 
 
-def next_step(t, Q, h: float, since: int, t_steady: float, opt: UnsteadyOptions) -> tuple[float, int]:
+def next_step(
+    t, Q, h: float, since: int, t_steady: float, opt: UnsteadyOptions, h_max: float | None = None
+) -> tuple[float, int]:
     """The next step size and the steps taken at it: ``(h', since')`` after a step of ``h`` (s)
     taken ``since`` steps after the last change, on the series ``t, Q`` (`UnsteadyOptions.dt_max`,
     `time_tol`, `hold`): halved when the last step's error estimate exceeds ``time_tol``, doubled
     when that of each of the last ``hold`` steps is below an eighth of it. ``t_steady``: the time
-    the applied pressure stops changing (the ramp's end), before which the step stays."""
+    the pressure stops changing (the ramp's end), before which the step stays. ``h_max``: the
+    largest step (default ``dt_max``)."""
     err = step_error(t, Q)
     if not math.isfinite(err) or t[-1] < t_steady:
         return h, since + 1
     if err > opt.time_tol and h > opt.dt * (1 + 1e-9):
         return max(0.5 * h, opt.dt), 0
-    if since + 1 >= opt.hold and 2.0 * h <= opt.dt_max * (1 + 1e-9):
+    if since + 1 >= opt.hold and 2.0 * h <= (opt.dt_max if h_max is None else h_max) * (1 + 1e-9):
         # over the last `hold` steps (an oscillation's estimate passes through 0 twice a period)
         worst = max(step_error(t[: len(t) - k], Q[: len(Q) - k]) for k in range(min(opt.hold, len(t) - 3)))
         if 8.0 * worst <= opt.time_tol:

@@ -115,14 +115,14 @@ def test_step_error_is_bdf2s_local_error_on_a_cubic():
     assert math.isnan(us.step_error(t[:3], Q[:3]))
 
 
-def steps_on(signal, opt, t_end=0.06, t_steady=0.0):
+def steps_on(signal, opt, t_end=0.06, t_steady=0.0, h_max=None):
     """The step sizes `next_step` picks along ``signal(t)`` (sampled at its own steps)."""
     t, Q, h, since, sizes = [], [], opt.dt, 0, []
     while not t or t[-1] < t_end:
         t.append((t[-1] if t else 0.0) + h)
         Q.append(signal(t[-1]))
         sizes.append(h)
-        h, since = us.next_step(t, Q, h, since, t_steady, opt)
+        h, since = us.next_step(t, Q, h, since, t_steady, opt, h_max)
     return np.array(t), np.array(sizes)
 
 
@@ -152,6 +152,7 @@ def test_the_step_grows_on_a_relaxation_and_stays_on_an_oscillation():
     assert np.all(sizes[t > 0.034] == opt.dt)
     assert np.all(steps_on(relaxation, opt, t_steady=0.07)[1] == opt.dt)
     assert np.all(steps_on(relaxation, us.UnsteadyOptions(dt_max=1e-4))[1] == 1e-4)
+    assert steps_on(relaxation, opt, h_max=2e-4)[1].max() == pytest.approx(2e-4)  # a failed step's cap
 
 
 def test_inertial_network_is_the_rl_circuit_of_the_lumped_path():
