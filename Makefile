@@ -40,7 +40,8 @@ help:
 	@echo "                    then calibrate L_eff and plot (results in $(RESULTS)/; RESUME=1 continues one)"
 	@echo "                    and write the HTML report $(RESULTS)/report/index.html"
 	@echo "make report         the HTML report of every results file in $(RESULTS)/ -> $(RESULTS)/report/"
-	@echo "make docs           the docs site (MkDocs, --strict) -> build/site/index.html"
+	@echo "make docs           the measured-results page from archive/*.h5, then the docs site (MkDocs, --strict)"
+	@echo "                    -> docs/generated/measured.md, build/site/index.html"
 	@echo "make front-figure   the README's figure (a lubrication study, ~30 s) -> docs/assets/front.png"
 	@echo "make calibrate      fit the reduced model to the main study's curves"
 	@echo "make browse         list the main study's runs"
@@ -96,7 +97,10 @@ test-all: setup
 
 # the docs site: docs/ with the API reference from the docstrings; --strict turns every warning
 # (a broken link or anchor, a page missing from the navigation) into an error
+# docs/generated/measured.md is generated from archive/*.h5 first (committed: tests/report/test_measured.py
+# fails when it is not what the archive gives)
 docs: setup
+	$(PY) scripts/measured_page.py archive -o docs/generated/measured.md
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet --site-dir build/site
 
 # the HTML report of every results file there is (make study writes it for the main study)

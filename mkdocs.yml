@@ -60,6 +60,7 @@ nav:
   - Verification:
       - What the tests verify: verification.md
       - The paper's experiments: experiments.md
+      - "Measured results (generated)": generated/measured.md
   - Maintainers:
       - Architecture: architecture.md
       - Performance: performance.md

@@ -98,6 +98,56 @@ def _pairs(paths, correction):
                 yield a, b, ia[keep], ib[keep]
 
 
+@dataclass(frozen=True)
+class Pair:
+    """One pressure of a correction's study: the run without the correction and the run with it,
+    same scene, knot, rung and level (SI; ``Q_off``, ``Q_on`` NaN where that point failed)."""
+
+    shape: str  # the lower channel's section
+    fidelity: str  # the rung without the correction
+    level: int
+    dp: float  # Pa
+    Q_off: float  # m^3/s
+    Q_on: float
+    abscissa: float  # the law's abscissa at the point without the correction (`effect_points`)
+    time_off: float  # s, wall time of the point
+    time_on: float
+
+    @property
+    def effect(self) -> float:
+        """``Q_on / Q_off - 1`` (NaN where either point failed)."""
+        return self.Q_on / self.Q_off - 1
+
+
+def pairs(paths, correction: str) -> list[Pair]:
+    """Every `Pair` of a correction's study files ``paths`` at the pressures both runs have
+    (``dp != 0``), in storage order."""
+    out = []
+    for a, b, ia, ib in _pairs(paths, correction):
+        if correction == "inertia":
+            x = [r if math.isfinite(r) else reduced_reynolds(a.scene, q) for r, q in zip(a.reynolds[ia], a.Q[ia])]
+        elif correction == "finite_strain":
+            x = list(a.slope[ia])
+        else:
+            x = [wall_numbers(a.scene, p)["lower"][1] for p in a.dp[ia]]
+        fidelity, level = (a.variant, a.key[2]) if correction == "inertia" else (a.key[2], a.key[3])
+        for i, j, xi in zip(ia, ib, x):
+            out.append(
+                Pair(
+                    a.shape,
+                    str(fidelity),
+                    int(level),
+                    float(a.dp[i]),
+                    float(a.Q[i]),
+                    float(b.Q[j]),
+                    float(xi),
+                    float(a.time[i]),
+                    float(b.time[j]),
+                )
+            )
+    return out
+
+
 def effect_points(paths, correction: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{section shape: (abscissas, effects ``Q_with / Q_without - 1``)} of the correction's pairs
     in the study files ``paths`` (NaN where either point failed), on the law's abscissa: the
@@ -105,19 +155,10 @@ def effect_points(paths, correction: str) -> dict[str, tuple[np.ndarray, np.ndar
     the coupled FvK point's ``max_slope`` (finite strain), the lower channel's wall number at the
     applied pressure (walls)."""
     out: dict = {}
-    for a, b, ia, ib in _pairs(paths, correction):
-        d = b.Q[ib] / a.Q[ia] - 1
-        if correction == "inertia":
-            x = np.array(
-                [r if math.isfinite(r) else reduced_reynolds(a.scene, q) for r, q in zip(a.reynolds[ia], a.Q[ia])]
-            )
-        elif correction == "finite_strain":
-            x = a.slope[ia]
-        else:
-            x = np.array([wall_numbers(a.scene, p)["lower"][1] for p in a.dp[ia]])
-        xs, ds = out.setdefault(a.shape, ([], []))
-        xs.extend(x)
-        ds.extend(d)
+    for pair in pairs(paths, correction):
+        xs, ds = out.setdefault(pair.shape, ([], []))
+        xs.append(pair.abscissa)
+        ds.append(pair.effect)
     return {s: (np.array(x, dtype=float), np.array(d, dtype=float)) for s, (x, d) in out.items()}
 
 
@@ -236,3 +277,26 @@ def level_factors(path: str | Path, extra=()) -> dict[str, Factor]:
                         if len(j) and len(k):
                             out["stokes_error"].append(abs((c.Q[k[0]] - b.Q[j[0]]) / (b.Q[j[0]] - a.Q[i])))
     return {name: factor(r) for name, r in out.items()}
+
+
+def ns_time_ratios(paths) -> list[tuple[str, int, float, float, bool]]:
+    """(shape, level, dp, wall time of the Navier-Stokes point / the Stokes point, both converged)
+    of the trade-off ladder files ``paths`` at every pressure and level both rungs have."""
+    from .tradeoff import read_rungs
+
+    rungs: dict = {}
+    for path in paths:
+        for shape, rs in read_rungs(path).items():
+            rungs.setdefault(shape, []).extend(rs)
+    out = []
+    for shape, rs in rungs.items():
+        st = {r.level: r for r in rs if r.fidelity == "stokes"}
+        for r in sorted(rs, key=lambda r: r.level):
+            if r.fidelity != "navier-stokes" or r.level not in st:
+                continue
+            for i, p in enumerate(r.dp):
+                j = np.flatnonzero(st[r.level].dp == p)
+                if len(j):
+                    ok = bool(np.isfinite(r.Q[i]) and np.isfinite(st[r.level].Q[j[0]]))
+                    out.append((shape, r.level, float(p), float(r.time[i] / st[r.level].time[j[0]]), ok))
+    return out
