@@ -4,7 +4,7 @@
 
 Thin over `fsi_knot.report.measured.write_measured_page` (docs/architecture.md, "report"): a file
 of ARCHIVE that is not there gives a line saying so on the page; one that cannot be read is a
-one-line error, exit 2, and nothing is written.
+one-line error on stderr, exit 2, and nothing is written.
 """
 
 import argparse
@@ -22,5 +22,6 @@ a = ap.parse_args()
 try:
     out = write_measured_page(a.archive, a.output)
 except InputError as exc:
-    sys.exit(f"measured_page: error: {exc}")
+    print(f"measured_page: error: {exc}", file=sys.stderr)
+    sys.exit(2)
 print(f"wrote {out}")

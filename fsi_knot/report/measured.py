@@ -313,8 +313,8 @@ def _laws_section(archive: Path, views: dict) -> str:
         ("FINITE_STRAIN_LAW", "finite_strain", "membrane_law", V.FINITE_STRAIN_LAW),
         ("WALLS_LAW", "walls", "walls", V.WALLS_LAW),
     )
-    head = ["law", "section", "shipped c", "p", "range", "points", "rms (log)"]
-    head += ["refit c", "p", "range", "points", "rms (log)", "drift"]
+    cols = ("c", "p", "range", "points", "rms (log)")
+    head = ["law", "section", *[f"shipped {c}" for c in cols], *[f"refit {c}" for c in cols], "drift"]
     body, missing = [], []
     for name, correction, key, shipped in laws:
         fits = refit_law([views[key].path], correction) if views[key] is not None else {}
