@@ -3,7 +3,7 @@ a damaged or malformed law file is one line on stderr and exit 2, in seconds, ne
 hang or numbers read from nonsense, and the file is left as it was; a law of extreme but valid
 values leaks no numpy warnings (item 19). The last test mutates a valid law file in many ways.
 
-The law files are the small synthetic one of `conftest.write_synthetic_law` (milliseconds to make).
+The law files are the small synthetic one of `law_helpers.write_synthetic_law` (milliseconds to make).
 """
 
 import json

@@ -1,6 +1,7 @@
 """A small results file written by the real writer (no solver): one scene, a reduced run and a
 coupled-looking run with a failed point, validity flags, coupling histories and membrane maps,
-plus a calibration, a trade-off analysis, a knots summary and a comparison file."""
+plus a calibration, a trade-off analysis, a knots summary and a comparison file; the junction-law
+file is the command-line tests' (`law_helpers.write_synthetic_law`)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,11 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from law_helpers import write_synthetic_law
 
 from fsi_knot.core.scene import Scene, scene_to_toml
 from fsi_knot.reduced.network import KnotNetwork
-from fsi_knot.results import comparison, law, schema
+from fsi_knot.results import comparison, schema
 from fsi_knot.results.writer import RunWriter, create_store, write_calibration, write_tradeoff
 
 RUN = "runs/paper_conforming/k12/lubrication_L0"
@@ -159,53 +161,8 @@ def write_synthetic(directory: Path) -> tuple[Path, Path]:
         {"calibration_12": {"dp": (DP, "Pa"), "Q": (2.0e-11 * DP**0.9, "m^3/s")}},
         table_attrs={"stated": {"title": f"{rung}, stated E"}, "fitted": {"title": f"{rung}, E fitted"}},
     )
-    _write_law(directory / "law.h5", sc)
+    write_synthetic_law(directory / "law.h5")
     return path, comp
-
-
-def _write_law(path: Path, sc: Scene) -> None:
-    """A junction-law file of the layout `fsi-knot law` writes (every dataset of the table and its
-    check points, the root attributes the law schema asks for), filled with a smooth made-up law."""
-    P = np.linspace(0.0, 40e3, 5)
-    s_ = np.array([0.01, 0.25, 0.5, 0.75, 0.98])
-    first = ["upper", "lower"]
-    grid = np.ones((len(first), len(P), len(s_)))
-    R = 1e12 * (1 + P[None, :, None] / 40e3) * grid
-
-    def fields(shape_R, Q):
-        out = {name: (np.full(shape_R.shape, 0.5), unit) for name, unit in law.FIELDS.items()}
-        out.update(
-            R_upper=(shape_R, "Pa s/m^3"),
-            R_lower=(1.5 * shape_R, "Pa s/m^3"),
-            Q=(Q, "m^3/s"),
-            zeta_max=(np.full(shape_R.shape, 2e-5), "m"),
-            converged=(np.ones(shape_R.shape, dtype=np.int8), "1"),
-        )
-        return out
-
-    table = {"P": (P, "Pa"), "s": (s_, "1"), **fields(R, 1e-8 * grid)}
-    Rc = np.full((len(first), 1), 1.2e12)
-    check = {"P": (np.array([20e3]), "Pa"), "s": (np.array([0.5]), "1"), **fields(Rc, np.full(Rc.shape, 1e-8))}
-    law.write_law(
-        path,
-        table,
-        check,
-        {
-            "scene": scene_to_toml(sc),
-            "scene_name": sc.name,
-            "first": json.dumps(first),
-            "symmetric": 0,
-            "R_tube": 1e11,
-            "R_straight_upper": 1e11,
-            "R_straight_lower": 1e11,
-            "fidelity": "lubrication",
-            "level": 0,
-            "dp_max": 40e3,
-            "error": json.dumps({"R_upper": 8e-3, "R_lower": 2.1e-2}),
-            "n_failed": 0,
-            "wall_time": 250.0,
-        },
-    )
 
 
 def build(directory: Path) -> tuple[Path, Path, Path]:

@@ -106,7 +106,10 @@ def test_stored_analyses_are_tabulated(synthetic):
     # stated -5.1 within 30 % of -6.8; fitted: only the target, not counted; reduced -1.02 not within
     assert "within 30 %" in joined and "<td>1 / 1</td><td>0 / 0</td><td>0 / 1</td>" in joined
     laws = page.split('<section id="laws">', 1)[1].split("</section>", 1)[0]
-    assert 'data-si="40000.0" data-unit="kPa"' in laws and 'data-si="0.021" data-unit="%"' in laws
+    with h5py.File(path.parent / "law.h5", "r") as f:
+        dp_max, error = float(f.attrs["dp_max"]), json.loads(f.attrs["error"])
+    assert f'data-si="{dp_max!r}" data-unit="kPa"' in laws
+    assert f'data-si="{error["R_lower"]!r}" data-unit="%"' in laws and f'data-si="{error["R_upper"]!r}"' in laws
 
 
 def test_xdmf_steps_through_the_sweep(synthetic):

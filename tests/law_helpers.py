@@ -1,7 +1,7 @@
-"""Helpers and fixtures of the command-line tests: a small junction-law file of the layout `fsi-knot law`
-writes (`write_synthetic_law`), and the integrity check's walk in process (`patch_walk`). Not a
-conftest.py: other test modules import the top-level one as `conftest`, which a second conftest
-module would shadow."""
+"""Helpers of the command-line and report tests: a small junction-law file of the layout `fsi-knot law`
+writes (`write_synthetic_law`), and the integrity check's walk in process (`patch_walk`). In tests/,
+beside conftest.py, so that every test folder imports the one writer; not a conftest.py: other test
+modules import the top-level one as `conftest`, which a second conftest module would shadow."""
 
 import numpy as np
 
