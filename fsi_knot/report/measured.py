@@ -21,6 +21,7 @@ import numpy as np
 
 from ..analysis import fidelity as F
 from ..analysis import validity as V
+from ..analysis.compare import WINDOW_WALLS_POINTS
 from ..analysis.refit import (
     CONFIDENCE,
     Factor,
@@ -237,18 +238,22 @@ def _tradeoff_section(archive: Path, views: dict) -> str:
                 f"**{shape}**: the reference of all Stokes levels ({', '.join(f'L{lv}' for lv in ref['levels'])})\n\n"
                 + table(["Δp [kPa]", "sequence", "observed order", "GCI", "Q reference [ml/min]"], body)
             )
-    notes = []
-    for v in [views["tradeoff"], *([views["tradeoff_ns_l2"]] if extra else [])]:
+    notes = _notes([views["tradeoff"], *([views["tradeoff_ns_l2"]] if extra else [])])
+    if notes:
+        parts.append("Points that failed, or converged only after pressure sub-steps:\n\n" + notes)
+    return "\n\n".join(parts)
+
+
+def _notes(files: list[FileView]) -> str:
+    """The failed points and the points stored with a note on how they converged (the runs'
+    ``failures`` and ``notes``), as a table ('' if none)."""
+    rows = []
+    for v in files:
         for r in v.runs:
             for k, why in sorted({**r.notes, **r.failures}.items()):
                 state = "failed" if k in r.failures else "converged"
-                notes.append([f"`{r.path.split('/', 1)[1]}`", kpa(r.dp[k]), state, why])
-    if notes:
-        parts.append(
-            "Points that failed, or converged only after pressure sub-steps (the runs' `failures` and `notes`):\n\n"
-            + table(["run", "Δp [kPa]", "point", "how"], notes)
-        )
-    return "\n\n".join(parts)
+                rows.append([f"`{r.path.split('/', 1)[1]}`", kpa(r.dp[k]), state, why])
+    return table(["run", "Δp [kPa]", "point", "how (the run's `failures` or `notes`)"], rows) if rows else ""
 
 
 def _paired_section(key: str, archive: Path, views: dict) -> str:
@@ -300,6 +305,18 @@ def _paired_section(key: str, archive: Path, views: dict) -> str:
             row.append(percent(law[shape](first.abscissa), sign=False) if first else "–")
             body.append(row)
         parts.append(f"**{shape}**\n\n" + table(head, body))
+    notes = _notes([views[key]])
+    if notes:
+        parts.append("Points that failed, or converged with a note:\n\n" + notes)
+    if correction == "walls":
+        (p1, e1), (p2, e2) = WINDOW_WALLS_POINTS
+        parts.append(
+            "The block round the window (today's default compliant walls, `window = true`) adds to these gains: "
+            f"`WINDOW_WALLS_POINTS` (`fsi_knot.analysis.compare`) = {percent(e1)} at {kpa(p1)} kPa and "
+            f"{percent(e2)} at "
+            f"{kpa(p2)} kPa over the straight segments alone (conforming `[12]`, lubrication L0, FvK). Shipped, but "
+            "measured by runs that are not archived: nothing checks it against stored points."
+        )
     return "\n\n".join(parts)
 
 

@@ -172,3 +172,44 @@ def test_segment_ratio_converges_under_refinement(shape, order):
     q = brentq(lambda q: (8.0**-q - 12.0**-q) / (12.0**-q - 16.0**-q) - d1 / d2, 0.1, 10)
     assert q > order, (r, q)
     assert abs(d2 / ((12 / 16) ** -q - 1) + d2) / r[1] < 2e-3
+
+
+def test_the_docs_segment_table_is_the_models():
+    """docs/models/walls.md, "Measured": every row of the segment table (Q rigid, Q compliant and
+    their ratio for the paper's upper channels at 2-40 kPa, 1 cm, outlet at 0) and the drops where
+    Q first differs by 1 / 2 / 5 %, as pressures and as wall numbers, are what the segment model
+    gives to the printed digits (the page's numbers are typed: this keeps them the code's)."""
+    import re
+    from pathlib import Path
+
+    from fsi_knot.core.units import convert
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "models" / "walls.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| (conforming|rectangular)[^|]* \| (\d+) \| ([\d.]+) \| ([\d.]+) \| ([\d.]+) \|$", text, re.M)
+    assert len(rows) == 8
+    segs, E = {}, {}
+    for shape in ("conforming", "rectangular"):
+        sc = Scene.paper(shape)
+        soft = sc.replace(device=dataclasses.replace(sc.device, walls=COMPLIANT))
+        segs[shape] = StraightSegment.of_scene(sc, "upper"), StraightSegment.of_scene(soft, "upper")
+        E[shape] = soft.device.walls.elastic(soft.device.membrane)[0]
+
+    def printed(cell: str, value: float) -> bool:  # ``value`` rounded to the digits printed is ``cell``
+        decimals = len(cell.partition(".")[2])
+        return abs(float(cell) - value) <= 0.5 * 10.0**-decimals * (1 + 1e-9)
+
+    for shape, dp, q_rigid, q_soft, ratio in rows:
+        rigid, soft = segs[shape]
+        qr, qs = (float(convert(s.flow(float(dp) * 1e3), "ml/min")) for s in (rigid, soft))
+        assert printed(q_rigid, qr) and printed(q_soft, qs) and printed(ratio, qs / qr), (shape, dp)
+    onset = {s: [segs[s][1].departure(b) for b in (0.01, 0.02, 0.05)] for s in segs}
+    flat = " ".join(text.split())
+    c, r = ([f"{p / 1e3:#.3g}" for p in onset[s]] for s in ("conforming", "rectangular"))
+    r[0] = f"{onset['rectangular'][0] / 1e3:#.2g}"
+    assert f"**{c[0]} kPa** (conforming) and **{r[0]} kPa** (rectangular)" in flat
+    assert f"by 2 % at {c[1]} and {r[1]} kPa, by 5 % at {c[2]} and {r[2]} kPa." in flat
+    x = {
+        s: " / ".join(f"{p * segs[s][1].channel.width / (E[s] * segs[s][1].channel.height):.2g}" for p in onset[s])
+        for s in segs
+    }
+    assert f"thresholds are {x['conforming']} (conforming) and {x['rectangular']} (rectangular)" in flat
