@@ -434,3 +434,61 @@ def test_predictions_take_any_flow_function(ex):
     for r in rows:
         if r.quantity == "actuation_pressure":
             assert r.fit == "initial slope" and r.predicted == pytest.approx(5.0 * ((len(r.knots[0]) - 2) // 2))
+
+
+def test_the_docs_reduced_model_numbers_are_the_codes():
+    """docs/experiments.md quotes the reduced model with the paper's constants (the Δp_A table over
+    the fit ranges, the measured-over-predicted factors, the limits' ratio, the rectifier's flows
+    and yields) and the data file's size: each is what the code gives, to the printed digits (the
+    page's numbers are typed: this keeps them the code's)."""
+    from pathlib import Path
+
+    from fsi_knot.analysis.experiments import actuation_pressure, load_experiments, reduced_flow, reduced_predictions
+
+    text = " ".join((Path(__file__).resolve().parents[2] / "docs" / "experiments.md").read_text().split())
+    g3 = lambda v: f"{v:#.3g}"  # noqa: E731
+    assert f"{len(load_experiments().entries)} entries, in three groups" in text
+    flow, dp = reduced_flow(), np.linspace(0.0, 40e3, 401)
+    fractions = (0.025, 0.05, 0.1, 0.2)
+    dpa = {}
+    for knot in ("[12]", "[1234]", "[1342]", "[13578642]"):
+        Q = flow(knot, dp)
+        dpa[knot] = [actuation_pressure(dp, Q, slope=flow.initial_slope(knot)) / 1e3] + [
+            actuation_pressure(dp, Q, linear_fraction=f) / 1e3 for f in fractions
+        ]
+        cells = " | ".join([f"**{g3(dpa[knot][0])}**", *(g3(v) for v in dpa[knot][1:])])
+        assert f"| `{knot}` | {cells} |" in text, knot
+    one, two = dpa["[12]"], dpa["[1234]"]
+    f12, f1234, ratio = [10 / v for v in one], [20 / v for v in two], [b / a for a, b in zip(one, two)]
+    assert f"the measured `[12]` ≈ 10 kPa {f12[3]:.3g}× the model's {g3(one[3])} kPa" in text
+    assert (
+        f"factors are {g3(f12[0])} (`[12]`) and {g3(f1234[0])} (`[1234]`), and the `[1234]`/`[12]` ratio {g3(ratio[0])}"
+        in text
+    )
+    for name, v in (
+        ("`[12]` factor (measured/predicted)", f12),
+        ("`[1234]`", f1234),
+        ("the `[1234]`/`[12]` ratio", ratio),
+    ):
+        assert f"{name} {g3(v[0])} → {' / '.join(g3(x) for x in v[2:])}" in text, name
+    rows = reduced_predictions()
+    limits = {
+        r.note.split(":")[1].split("(")[0].strip()[:10]: r.predicted
+        for r in rows
+        if r.quantity == "limiting_flow_ratio"
+    }
+    assert (
+        f"gives {g3(limits['the reduce'])} for the limits and {g3(limits['the flows '])} for the flows at 40 kPa"
+        in text
+    )
+    rect = [r for r in rows if r.knots == ("[AB]",)]
+    plus, minus = (
+        next(r.predicted for r in rect if r.quantity == "flow_rate" and r.measured == m) for m in (11.0, -6.8)
+    )
+    yields = [r.predicted for r in sorted((r for r in rect if r.quantity == "yield"), key=lambda r: r.measured)]
+    q12 = next(r.predicted for r in rows if r.quantity == "flow_rate" and r.knots == ("[12]",))
+    assert f"`[12]` {q12:.4g} ml/min at 40 kPa" in text
+    assert f"`Δp_A` {g3(one[0])} kPa for `[12]` (measured ≈ 10), {g3(two[0])} for `[1234]`" in text
+    assert f"with the old 4 kPa fit: {g3(one[3])}, {g3(two[3])}, {g3(ratio[3])})" in text
+    assert f"the rectifier {plus:.3g} / {minus:.3g} ml/min at ±40 kPa".replace("-", "−") in text
+    assert f"yields of {', '.join(f'{y:.0f}' for y in yields)} %" in text

@@ -216,7 +216,7 @@ def stored_walls_gain(shape: str, rung: str, dp: float) -> float:
 def test_coupled_point_with_compliant_walls_carries_more(nets):
     """The rectangular junction at 12 kPa (lubrication L0), solved cold: compliant straight
     segments (``window = false``: the walls the stored sweep had) raise Q by the gain of the
-    stored `make walls` sweep (12.8 %, docs/models/validity.md) to 3 % of it (the sweep reached
+    stored `make walls` sweep (12.8 %, docs/generated/measured.md) to 3 % of it (the sweep reached
     12 kPa from 8 kPa: the coupling tolerance separates the two)."""
     from fsi_knot.coupled.junction import CoupledJunction
 
