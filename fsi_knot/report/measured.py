@@ -58,23 +58,22 @@ STUDIES = {
     "membrane_law": Study("membrane_law.h5", "membrane_law", "make membrane-law"),
     "inertia": Study("inertia.h5", "inertia", "make inertia"),
 }
-#: the page's anchors (the model pages link to them: ``generated/measured.md#<anchor>``)
-ANCHORS = ("files", "tradeoff", "walls", "finite-strain", "effect-laws", "probe", "factors")
-#: where a study's table says which rungs it pairs: the correction, the run without, the run with
+#: a paired study: its correction (`fsi_knot.analysis.refit.CORRECTIONS`), the variants without and
+#: with it as the tables name them, and the law's abscissa. The sections' anchors (``{#walls}``, ...)
+#: are what the model pages link to; ``mkdocs build --strict`` fails on a link to a missing one.
 _PAIRED = {
     "walls": ("walls", "rigid", "compliant", "wall number x"),
     "membrane_law": ("finite_strain", "FvK", "neo-Hookean", "FvK slope"),
 }
 _SHAPES = ("conforming", "rectangular")
+#: the rungs of the paired studies (`make walls`, `make membrane-law`)
+_RUNGS = (("lubrication", 0), ("stokes", 0))
 #: the ladder's rungs in the order the tables list them (cheapest model first)
 _FIDELITY_ORDER = {"reduced": 0, "lubrication": 1, "stokes": 2, "navier-stokes": 3}
 
 
 def _rung_key(fidelity: str, level: int) -> tuple:
     return (_FIDELITY_ORDER.get(fidelity, 9), level)
-
-
-_RUNGS = (("lubrication", 0), ("stokes", 0))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -204,9 +203,10 @@ def _tradeoff_section(archive: Path, views: dict) -> str:
         parts.append(_missing("tradeoff_ns_l2", archive))
     by_rung = {(r.shape, r.rung, r.dp): r for r in rows}
     rungs = read_rungs(quick)
-    for path in extra:
+    for path in extra:  # as `analyse` joins them: a rung of the extra file replaces the ladder's
         for shape, rs in read_rungs(path).items():
-            rungs.setdefault(shape, []).extend(rs)
+            have = {(r.fidelity, r.level) for r in rs}
+            rungs[shape] = [r for r in rungs.get(shape, []) if (r.fidelity, r.level) not in have] + rs
     for shape in _SHAPES:
         if shape not in summ:
             continue
