@@ -508,8 +508,11 @@ def integrate_unsteady(
         _place(junction, x)
         ufluid.start()
         # the step, the steps taken at it, and the largest step allowed: a step that failed to
-        # converge caps the rest of the point at the size that then succeeded (measured, conforming
-        # 30 kPa: 4e-4 s steps failed twice near 11 ms, each failure costing 30 coupling iterations)
+        # converge caps the rest of the point at the size that then succeeded. Measured on the
+        # conforming 30 kPa point: steps of 4e-4 and 2e-4 s failed near 11 ms (iterates at which
+        # the network reversed a channel's drop), 30 coupling iterations each; the lower channel
+        # is near its steady limit point there (the steady probes stop at a 12.6 kPa drop), and a
+        # longer step's Jacobian is nearer the steady one
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
             h = planned = min(dt_now, opt.t_max - ufluid.channels["upper"].t)
@@ -563,6 +566,9 @@ def integrate_unsteady(
             if dt_new != dt_now and h == dt_now:
                 log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms", dp, dt_now, dt_new, 1e3 * t)
                 dt_now = dt_new
+                # the secants of steps of another size describe another map (the fluid's added
+                # mass goes with 1/dt)
+                accelerator = make_accelerator(copt)
             status = _stop(run, opt)
             if status:
                 break
