@@ -117,9 +117,11 @@ class UnsteadyOptions:
     probe_every: float = 5e-3
     # relaxed: a relaxation (the probe's test) whose predicted remaining change is at most this
     # (half of mean_tol) has reached its steady value; Q is the value the geometric decay
-    # extrapolates to, exact for an exponential approach and far closer than the remaining change
-    # (the conforming 30 kPa point relaxes with 5-7 ms, then wobbles by 2e-4: at 2e-4 it had not
-    # stopped after 33 CPU min, over the 20 min budget)
+    # extrapolates to, exact for an exponential approach (the conforming 30 kPa point relaxes with
+    # a time constant growing from 4 to 7 ms, then wobbles by 2e-4: at 2e-4 it had not stopped
+    # after 33 CPU min, over the 20 min budget; at 1e-3 it stopped at 18.4 ms, its extrapolated Q
+    # 1.9e-3 below the long integration's plateau, the growing time constant's shortfall: within
+    # mean_tol, the tolerance of a stationary point's mean)
     relax_tol: float = 1e-3
     tol: float = 1e-6  # coupling tolerance of a step (relative change of the deflection)
     max_coupling: int = 30  # coupling iterations per step
