@@ -25,10 +25,9 @@ from ..core.params import Channel
 from ..fem.compat import (
     PETSc,
     assemble_matrix_into,
-    assemble_rhs_into,
     dolfinx,
-    form_vector,
     petsc_vec,
+    set_bc,
     ufl,
     vector_space,
 )
@@ -82,7 +81,6 @@ class WallExtension:
         V = self.V = vector_space(mesh, "Lagrange", 1, dim=3)
         u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
         a = ufl.inner(ufl.grad(u), ufl.grad(v)) * ufl.dx
-        L = ufl.inner(dolfinx.fem.Constant(mesh, PETSc.ScalarType((0.0, 0.0, 0.0))), v) * ufl.dx
         fixed = np.concatenate([facet_tags.find(int(t)) for t in fixed_tags]).astype(np.int32)
         walls = np.concatenate([facet_tags.find(int(t)) for t in wall_tags]).astype(np.int32)
         dofs_fixed = dolfinx.fem.locate_dofs_topological(V, fdim, fixed)
@@ -100,10 +98,15 @@ class WallExtension:
             raise RuntimeError("wall extension: the P1 dofs are not the mesh's geometry nodes")
         self._node_dof = idx
         self._columns = self._column_map(mesh)
-        self._a, self._L = dolfinx.fem.form(a), dolfinx.fem.form(L)
+        # both on the geometry at construction (the reference): the channel's mesh moves later
+        # (`ChannelStokes.set_motion`), and a lifting assembled on the moved mesh against the
+        # reference factors made the extension depend on the previous motion (see `__call__`)
+        self._a = dolfinx.fem.form(a)
         self._A = dolfinx.fem.petsc.create_matrix(self._a)
         assemble_matrix_into(self._A, self._a, self.bcs)
-        self._b = form_vector(self._L)
+        self._K = dolfinx.fem.petsc.create_matrix(self._a)  # without the conditions: the lifting
+        assemble_matrix_into(self._K, self._a, [])
+        self._b = self._K.createVecLeft()
         self._d = dolfinx.fem.Function(V)
         self._ksp = PETSc.KSP().create(mesh.comm)
         self._ksp.setOperators(self._A)
@@ -121,11 +124,21 @@ class WallExtension:
         cell valid while the deflection keeps a gap to the moved wall: the harmonic extension's
         own vertical component is not linear in the column, and near closure (a gap of
         ``eps_gap`` of the depth) its curvature folded cells (measured: det J/det J_ref down to
-        -3000 at 24 kPa, conforming, compliant walls round the window)."""
+        -3000 at 24 kPa, conforming, compliant walls round the window).
+
+        The extension is harmonic on the reference geometry, whatever the mesh's current one:
+        the lifting ``-K g`` takes the Laplacian ``K`` assembled at construction, as the factors
+        do. (Assembled on the moved mesh, it made the result depend on the previous motion: near
+        closure, where the moved cells are compressed to ``eps_gap`` of their height, the in-plane
+        motion of the nodes inside grew to 13 µm under walls moving by 1 µm, and the cells folded
+        from one coupling iteration to the next: the rectangular [12] at 20 kPa, Stokes/FvK,
+        compliant walls, det J ratio to -4, Q by 10 % between iterates 1e-6 h0 apart.)"""
         g = self._g.x.array.reshape(-1, 3)
         g[:] = 0.0
         g[self._dofs] = wall_values
-        assemble_rhs_into(self._b, self._L, self._a, self.bcs)
+        self._K.mult(petsc_vec(self._g), self._b)
+        self._b.scale(-1.0)
+        set_bc(self._b, self.bcs)
         self._ksp.solve(self._b, petsc_vec(self._d))
         self._d.x.scatter_forward()
         d = self._d.x.array.reshape(-1, 3)[self._node_dof].copy()
@@ -164,7 +177,7 @@ class WallExtension:
 
     def destroy(self) -> None:
         """Free the PETSc objects now."""
-        for name in ("_ksp", "_A", "_b"):
+        for name in ("_ksp", "_A", "_K", "_b"):
             obj = getattr(self, name, None)
             if obj is not None:
                 obj.destroy()

@@ -60,3 +60,38 @@ def test_deflection_near_the_moved_floor_keeps_every_cell_valid(lower):
     zeta = (1 - EPS) * (channel.depth(x_ref[:, 0]) + motion)
     d[:, 1] += column_displacement(x_ref, zeta, "lower", channel, EPS, motion)
     assert min_volume_ratio(ch.mesh, x_ref, d) > 0.3 * EPS
+
+
+def test_extension_is_the_reference_one_whatever_the_mesh_moved_to(lower):
+    """An affine displacement constant along the channel's axis (z; the ports take natural
+    conditions) is harmonic, so the P1 extension of its boundary values is the displacement
+    itself at every node (the column map keeps it: it is linear along the columns). It must stay
+    so after the channel's mesh has moved, as it does between coupling iterations
+    (`ChannelStokes.set_motion`): here squeezed to the gap line of the floor, eps of its depth
+    left over the window. A lifting assembled on the moved mesh against the reference factors
+    gave interior nodes an in-plane motion of 13 µm under walls moving by 1 µm, which depended
+    on the previous iterate (measured: the rectangular [12] at 20 kPa, Stokes/FvK, compliant
+    walls: det J ratio down to -4, Q by 10 % between iterates 1e-6 h0 apart; the coupling
+    stagnated)."""
+    ch, ext, channel = lower
+    mesh = ch.mesh
+    x_ref = mesh.geometry.x.copy()
+    h0 = channel.height
+    G = np.array([[1.0, 0.5, 0.0], [0.2, -0.8, 0.0], [-0.6, 0.1, 0.0]]) * 2e-3  # gradient, 1/m
+    t = np.array([0.3, -0.5, 0.2]) * 1e-6
+
+    def affine(p):
+        return p @ G.T + t
+
+    exact = affine(x_ref)
+    fresh = ext(affine(ext.wall_points))
+    assert np.max(np.abs(fresh - exact)) < 1e-9 * h0
+
+    # the membrane at its gap line over the whole lower channel (the floor stays)
+    zeta = (1 - EPS) * channel.depth(x_ref[:, 0])
+    try:
+        mesh.geometry.x[:, 1] = x_ref[:, 1] + column_displacement(x_ref, zeta, "lower", channel, EPS)
+        moved = ext(affine(ext.wall_points))
+    finally:
+        mesh.geometry.x[:] = x_ref
+    assert np.max(np.abs(moved - exact)) < 1e-9 * h0
