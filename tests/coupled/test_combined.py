@@ -29,8 +29,16 @@ def block_cache(tmp_path_factory):
     mp.undo()
 
 
-def scene(fidelity="lubrication", model="neo-hookean", walls="compliant", E_walls=None, density=None, **num):
-    sc = paper_scene("conforming", Membrane(model=model), fidelity=fidelity, level=0, **num)
+def scene(
+    fidelity="lubrication",
+    model="neo-hookean",
+    walls="compliant",
+    E_walls=None,
+    density=None,
+    shape="conforming",
+    **num,
+):
+    sc = paper_scene(shape, Membrane(model=model), fidelity=fidelity, level=0, **num)
     dev = dataclasses.replace(sc.device, walls=Walls(model=walls, E=E_walls, **SMALL_BLOCK))
     sc = sc.replace(device=dev)
     if density is not None:
@@ -105,3 +113,17 @@ def test_reversal_mirrors_q_on_the_combined_rung():
     fwd, rev = solve(scene(fidelity="stokes"), [dp, -dp])
     assert fwd.Q > -rev.Q > (1 - 3e-3) * fwd.Q
     assert fwd.wall_max > rev.wall_max > 0
+
+
+def test_the_membrane_on_the_moving_flat_floor_converges():
+    """The rectangular junction, Stokes/FvK, compliant walls: from 12 kPa on, the membrane lies on
+    the lower channel's flat floor, which the block moves away by a sixth of the depth. The
+    fluid's cells in the film left under it keep eps of their height (the column's gap), and the
+    point converges (measured 6 iterations at 20 kPa, det J ratio 0.021). With the walls'
+    extension lifted on the moved mesh (`fsi_knot.fluid.motion.WallExtension`) the film's cells
+    folded (det J ratio -2.1) and the coupling stagnated at a residual of 8e-4."""
+    eps = 0.02
+    sc = scene(fidelity="stokes", model="fvk", shape="rectangular", substeps=0, eps_gap=eps)
+    out = solve(sc, [12e3, 20e3])
+    assert out[-1].contact_fraction > 0
+    assert all(r.min_jacobian > 0.5 * eps for r in out)
