@@ -516,6 +516,7 @@ def integrate_unsteady(
         # is near its steady limit point there (the steady probes stop at a 12.6 kPa drop), and a
         # longer step's Jacobian is nearer the steady one
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
+        next_log = 1e-3
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
             h = planned = min(dt_now, opt.t_max - ufluid.channels["upper"].t)
             saved = (ufluid.history(), junction.membrane.state())
@@ -564,6 +565,17 @@ def integrate_unsteady(
             run.jacobians.append(sum(uc.jacobians for uc in ufluid.channels.values()))
             if progress is not None:
                 progress(len(run.t), t, net.Q)
+            if t >= next_log - 1e-12:  # a line per millisecond integrated (the progress of a study)
+                next_log = t + 1e-3
+                took = time.perf_counter() - t_wall
+                log.info(
+                    "unsteady dp = %g Pa: t = %.4g ms, Q %.6g m^3/s (%d steps, %.0f s)",
+                    dp,
+                    1e3 * t,
+                    net.Q,
+                    len(run.t),
+                    took,
+                )
             dt_new, since = next_step(run.t, run.Q, h, since, opt.ramp, opt, dt_cap)
             if dt_new != dt_now and h == dt_now:
                 log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms", dp, dt_now, dt_new, 1e3 * t)
