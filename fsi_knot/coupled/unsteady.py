@@ -509,12 +509,15 @@ def integrate_unsteady(
             ufluid.use_inertia(junction.network, junction.geom.margin)
         _place(junction, x)
         ufluid.start()
-        # the step, the steps taken at it, and the largest step allowed: a step that failed to
-        # converge caps the rest of the point at the size that then succeeded. Measured on the
-        # conforming 30 kPa point: steps of 4e-4 and 2e-4 s failed near 11 ms (iterates at which
-        # the network reversed a channel's drop), 30 coupling iterations each; the lower channel
-        # is near its steady limit point there (the steady probes stop at a 12.6 kPa drop), and a
-        # longer step's Jacobian is nearer the steady one
+        # the step, the steps taken at it, and the largest step allowed: a grown step that failed
+        # to converge caps the rest of the point below its size. Measured on the conforming
+        # 30 kPa point: steps of 4e-4 and 2e-4 s failed near 11 ms (iterates at which the network
+        # reversed a channel's drop), 30 coupling iterations each; the lower channel is near its
+        # steady limit point there (the steady probes stop at a 12.6 kPa drop), and a longer
+        # step's Jacobian is nearer the steady one. A step of `dt` that fails is retried shorter,
+        # and the next is `dt` again: shorter steps do not make the coupling easier (the fluid's
+        # added mass grows as the step shrinks; the combined rung's 28 kPa point, kept at its
+        # halved steps, failed at ever shorter ones, down to 6e-6 s by 1.3 ms)
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         next_log = 1e-3
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
@@ -549,8 +552,10 @@ def integrate_unsteady(
             else:
                 status = "failed"
                 break
-            if h < planned * (1 - 1e-9):
-                dt_now, since, dt_cap = h, 0, min(dt_cap, h)  # a halved step: go on at it
+            if h < planned * (1 - 1e-9) and planned > opt.dt * (1 + 1e-9):
+                # a grown step failed: back to the size that succeeded (not below dt), and no
+                # growth to the failed size again
+                dt_now, since, dt_cap = max(h, opt.dt), 0, max(min(dt_cap, 0.5 * planned), opt.dt)
             net = fp.output[0]
             ufluid.end_step(net.Q)
             its_total += fp.iterations
