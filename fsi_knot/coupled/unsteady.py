@@ -75,7 +75,6 @@ from geometry.crossing import WINDOW
 from ..core.errors import FluidSolverError, InputError, SolverError
 from ..core.params import SIDES
 from ..fem.compat import cell_dofs, dolfinx
-from ..fem.transfer import match_points
 from ..fluid.ns_unsteady import NSTimeOptions, UnsteadyChannel
 from .accelerators import CouplingOptions, make_accelerator, solve_fixed_point
 from .network import JunctionNetwork, PortPressures
@@ -241,8 +240,6 @@ class UnsteadyFluid:
         self.membrane_mesh, self.load_space, self.mesh_size = steady.membrane_mesh, steady.load_space, steady.mesh_size
         fl = self.scene.fluid
         self.channels, self._p_idx, self._drop = {}, {}, {}
-        qx = self.load_space.tabulate_dof_coordinates()[:, :2]
-        tol = 1e-9 * max(self.scene.device.upper.width, self.scene.device.lower.width)
         for side in SIDES:
             ch, cs = steady.jm.channel(side), steady.solvers[side]
             opts = dataclasses.replace(cs.opt, factors="fresh", ptc_steps=0, march_steps=0)
@@ -258,18 +255,12 @@ class UnsteadyFluid:
                 time_options,
                 x_ref=cs.x_ref,
             )
-            # the window pressure dofs, matched to the load space's (as the steady rung)
-            Qs = uc.pressure_space()
-            facets = ch.facet_tags.find(WINDOW)
-            wdofs, qdofs = dolfinx.fem.locate_dofs_topological((uc.W.sub(1), Qs), 2, facets)
-            coords = Qs.tabulate_dof_coordinates()[qdofs][:, [0, 2]] if len(qdofs) else np.zeros((0, 2))
-            idx = match_points(qx, np.concatenate(self.comm.allgather(coords)), tol)
-            if np.any(idx < 0):
-                raise RuntimeError(f"{side} channel: window pressure dofs do not match the load space")
-            self._p_idx[side] = (np.asarray(wdofs), idx)
-            # the walls' pressure is read at the steady channel's dofs (`wall_pressure`)
+            # the window pressure dofs and the walls' pressure are the steady channel's (its map to
+            # the load space was made on the reference mesh; the walls round the window move the
+            # nodes in the plane, so matching by the current coordinates fails: it did at 40 kPa)
             if not np.array_equal(cell_dofs(uc.W), cell_dofs(cs.W)):
                 raise RuntimeError(f"{side} channel: the time integrator's dofs differ from the steady channel's")
+            self._p_idx[side] = steady._p_idx[side]
         self.steps_taken = 0
         self.inertial = None  # InertialNetwork: set by `use_inertia`
         self._Q = [None, None]  # Q of the last two steps (the network's inertia)

@@ -283,3 +283,33 @@ def test_the_probe_hands_a_relaxation_to_the_steady_rung():
         assert ref.converged and r.Q == pytest.approx(ref.Q, rel=1e-6)
     finally:
         j.close()
+
+
+@pytest.mark.fem
+def test_the_unsteady_fluid_is_built_on_channels_the_walls_have_moved():
+    """The walls round the window move the channels' nodes in the plane too (up to 32 µm on the
+    rectangular junction at 40 kPa). The time integrators take the steady rung's map from the
+    window's pressure dofs to the load space, made on the reference mesh: built after an in-plane
+    shift of every node (1 µm), the unsteady fluid reads the window load at the same dofs
+    (matching by the moved coordinates raised here, and crashed the rectangular 40 kPa point)."""
+    from fsi_knot.core.params import SIDES
+
+    j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
+    uf, saved = None, {}
+    try:
+        for side in SIDES:
+            x = j.fluid.jm.channel(side).mesh.geometry.x
+            saved[side] = x.copy()
+            x[:, 0] += 1e-6
+            x[:, 2] -= 1e-6
+        uf = us.UnsteadyFluid(j.fluid)
+        for side in SIDES:
+            wdofs, idx = uf._p_idx[side]
+            ref_dofs, ref_idx = j.fluid._p_idx[side]
+            assert len(wdofs) > 0 and np.array_equal(wdofs, ref_dofs) and np.array_equal(idx, ref_idx)
+    finally:
+        for side, x in saved.items():
+            j.fluid.jm.channel(side).mesh.geometry.x[:] = x
+        if uf is not None:
+            uf.close()
+        j.close()
