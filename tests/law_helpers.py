@@ -5,17 +5,7 @@ modules import the top-level one as `conftest`, which a second conftest module w
 
 import numpy as np
 
-#: the table's fields and their units, as `fsi-knot law` writes them (docs/results.md)
-FIELDS = {
-    "Q": "m^3/s",
-    "R_upper": "Pa s/m^3",
-    "R_lower": "Pa s/m^3",
-    "zeta_max": "m",
-    "min_gap_ratio": "1",
-    "max_strain": "1",
-    "max_slope": "1",
-    "converged": "1",
-}
+from fsi_knot.results.law import FIELDS  # the table's fields and their units (docs/results.md)
 
 
 def write_synthetic_law(path, scale: float = 1.0):

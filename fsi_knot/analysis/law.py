@@ -18,17 +18,10 @@ import numpy as np
 
 from ..core.scene import Scene, scene_to_toml
 from ..reduced.law import JunctionLaw, LawCurve
-from ..results.law import read_law, write_law
+from ..results.law import FIELDS, read_law, write_law
 
-_UNITS = {
-    "Q": "m^3/s",
-    "R_upper": "Pa s/m^3",
-    "R_lower": "Pa s/m^3",
-    "zeta_max": "m",
-    "min_gap_ratio": "1",
-    "max_strain": "1",
-    "max_slope": "1",
-}
+#: the unit of each table field (the results layer's, `converged` aside: the table's own)
+_UNITS = {k: u for k, u in FIELDS.items() if k != "converged"}
 
 
 def interpolation_error(law: JunctionLaw, check_P, check_s, check: dict, converged) -> dict:

@@ -17,6 +17,8 @@ import pytest
 
 pytest.importorskip("fsi_knot.fem.compat")  # `fsi-knot study` runs under MPI's communicator
 
+from law_helpers import walk_in_process  # noqa: E402
+
 from fsi_knot.cli import main  # noqa: E402
 from fsi_knot.core.errors import InputError  # noqa: E402
 from fsi_knot.study.spec import load_study  # noqa: E402
@@ -265,24 +267,6 @@ def _file_mutations():
     ]
 
 
-def _walk_here(p, kind):
-    """`check_integrity`'s walk in this process (the files here are made or changed by h5py:
-    well-formed HDF5, which cannot make the library loop; the byte-level damage of the cut file
-    keeps the child)."""
-    import contextlib
-    import io
-
-    from fsi_knot.results import opening
-
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err):
-        status = opening.walk_file(str(p), kind)
-    if status == 2:
-        raise InputError(err.getvalue().strip().splitlines()[-1])
-    if status:
-        raise opening.damaged(p, err.getvalue().strip().splitlines()[-1], kind=kind)
-
-
 def test_fuzz_resume(study_a, tmp_path, capsys, monkeypatch):
     """Study A resumed after each mutation of its study file, and after each mutation of its results
     file (through h5py; and truncated, a directory, a FIFO): one line and exit 2, the file unchanged.
@@ -294,7 +278,7 @@ def test_fuzz_resume(study_a, tmp_path, capsys, monkeypatch):
     (tmp_path / "soft.toml").write_text('name = "paper_conforming"\n[membrane]\nE = "0.2 MPa"\n')
     seen = set()
     with monkeypatch.context() as m:  # the files are made or changed by h5py: the walk in process
-        m.setattr(opening, "_check_in_child", lambda p, t, kind="results": _walk_here(p, kind))
+        m.setattr(opening, "_check_in_child", lambda p, t, kind="results": walk_in_process(p, kind))
         for i, (label, changed) in enumerate(_study_mutations(text)):
             assert changed != text, label
             p = tmp_path / f"s{i}.toml"
