@@ -335,7 +335,7 @@ class CoupledJunction:
         1531 s (docs/models/unsteady.md, "Cost")."""
         ns = self.fluid.name == "navier-stokes" and dp != 0
         in_time = ns and self.scene.numerics.ns_retry == "unsteady"
-        r = self.solve_steady(dp, callback, checkpoint, first_failed, sequence, substeps=0 if in_time else None)
+        r = self.solve_steady(dp, callback, checkpoint, first_failed, sequence, then_unsteady=in_time)
         if not r.converged and ns:
             from .unsteady import solve_unsteady
 
@@ -349,7 +349,7 @@ class CoupledJunction:
         checkpoint=None,
         first_failed: bool = False,
         sequence: Sequence[float] = (),
-        substeps: int | None = None,
+        then_unsteady: bool = False,
     ) -> PointResult:
         """Coupled solution at applied pressure ``dp`` (Pa). Never raises for a failed point.
 
@@ -371,16 +371,15 @@ class CoupledJunction:
         beyond the last converged state, so the resumed point takes the path an uninterrupted run
         would have taken; then, if those fail, the longer sequences as usual.
 
-        ``substeps``: the sub-step levels (default ``numerics.substeps``); 0 with a Navier-Stokes
-        fluid means that the unsteady rung follows a failure (`solve`): the first attempt then
-        fails fast too, is checkpointed, and is not repeated on resume (``first_failed``).
+        ``then_unsteady``: the unsteady rung follows a failure (`solve`, a Navier-Stokes point),
+        not sub-steps: the first attempt then fails fast too, is checkpointed, and is not repeated
+        on resume (``first_failed``).
         """
         if not math.isfinite(dp):
             raise InputError(f"dp = {dp!r}: must be finite")
         t0 = time.perf_counter()
-        levels = self.scene.numerics.substeps if substeps is None else int(substeps)
-        then_unsteady = substeps == 0 and self.fluid.name == "navier-stokes" and dp != 0
-        retry = dp != 0 and levels > 0
+        then_unsteady = then_unsteady and dp != 0
+        retry = dp != 0 and not then_unsteady and self.scene.numerics.substeps > 0
         fast = retry or then_unsteady
 
         def marked(seq: tuple[float, ...]):

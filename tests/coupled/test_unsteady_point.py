@@ -203,8 +203,8 @@ def test_unsteady_options_are_checked():
 def fake_junction(fluid: str, converged: bool):
     calls = []
 
-    def solve_steady(dp, callback=None, checkpoint=None, first_failed=False, sequence=(), substeps=None):
-        calls.append(("steady", dp, substeps))
+    def solve_steady(dp, callback=None, checkpoint=None, first_failed=False, sequence=(), then_unsteady=False):
+        calls.append(("steady", dp, then_unsteady))
         return PointResult(dp=dp, converged=converged, message="steady attempt")
 
     scene = types.SimpleNamespace(numerics=types.SimpleNamespace(ns_retry="unsteady"))
@@ -228,7 +228,7 @@ def test_a_failed_navier_stokes_point_goes_to_the_unsteady_rung(monkeypatch, flu
     fake, calls = fake_junction(fluid, converged)
     r = CoupledJunction.solve(fake, 3000.0)
     # a Navier-Stokes point continues in time (no pressure sub-steps), other rungs sub-step
-    assert calls == [("steady", 3000.0, 0 if fluid == "navier-stokes" else None)]
+    assert calls == [("steady", 3000.0, fluid == "navier-stokes")]
     assert (seen == [(3000.0, "steady attempt")]) == unsteady
     assert r.unsteady == unsteady
 
