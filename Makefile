@@ -31,7 +31,7 @@ DEV_PKGS := ruff==0.8.4 pytest-xdist==3.6.1 mkdocs==1.6.1 mkdocs-material==9.8.1
 # the fast suite runs on both cores
 TEST_WORKERS ?= 2
 
-.PHONY: setup lint format test test-slow test-all docs report front-figure study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick tradeoff-ns-l2 inertia inertia-l1 ns-level2 membrane-law walls knots experiments extremes soft-membrane \
+.PHONY: setup lint format test test-slow test-all docs report front-figure study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick tradeoff-ns-l2 inertia inertia-l1 ns-level2 membrane-law walls knots experiments calibrations extremes soft-membrane \
         bench clean help $(addprefix study-,$(STUDY_FILES))
 
 help:
@@ -60,6 +60,8 @@ help:
 	@echo "make experiments    every quoted value predicted on the top rung auto picks (stated E), then with E fitted to the"
 	@echo "                    rectifier's printed Q-; beside lubrication/FvK L0 and the reduced model (hours; resumable:"
 	@echo "                    run it again) -> results/experiments.h5, experiments_lub.h5, experiments.md, experiments.png"
+	@echo "make calibrations   E fitted to the rectifier's printed Q- on each single-correction rung and the top rung"
+	@echo "                    (which physics moves it; resumable) -> results/calibration_*.h5, calibrations.md"
 	@echo "make extremes       stability at the extremes -> results/extremes.h5 + summary"
 	@echo "make bench          performance ratios (bench/)"
 	@echo "make study-NAME     run any study file studies/NAME.toml: $(STUDY_FILES)"
@@ -212,6 +214,19 @@ experiments: setup
 	$(FSI) compare-experiments --fidelity lubrication --membrane fvk --walls rigid --level 0 -o $(RESULTS)/experiments_lub.h5 --resume --no-progress
 	$(FSI) compare-experiments -o $(RESULTS)/experiments.h5 --resume
 	$(PY) scripts/experiments.py $(RESULTS)/experiments.h5 --also $(RESULTS)/experiments_lub.h5 --table $(RESULTS)/experiments.md --plot $(RESULTS)/experiments.png
+
+# the constant fitted on rungs one correction apart: lubrication, + 3D flow, + inertia, + finite
+# strain, + compliant walls, the top rung (docs/experiments.md, "Which physics moves the constant")
+CAL_RUNGS ?= lubrication/fvk/rigid stokes/fvk/rigid navier-stokes/fvk/rigid stokes/neo-hookean/rigid \
+             stokes/fvk/compliant navier-stokes/neo-hookean/compliant
+calibrations: setup
+	@mkdir -p $(RESULTS)
+	@set -e; for r in $(CAL_RUNGS); do \
+	  set -- $$(echo $$r | tr / ' '); \
+	  $(FSI) compare-experiments --fidelity $$1 --membrane $$2 --walls $$3 --level 0 --calibrate-only \
+	    -o $(RESULTS)/calibration_$$1_$$2_$$3.h5 --resume --no-progress; \
+	done
+	$(PY) scripts/calibrations.py $(addprefix $(RESULTS)/calibration_,$(addsuffix .h5,$(subst /,_,$(CAL_RUNGS)))) --table $(RESULTS)/calibrations.md
 
 extremes: setup
 	@mkdir -p $(RESULTS)

@@ -22,6 +22,7 @@ import numpy as np
 from ..analysis import fidelity as F
 from ..analysis import validity as V
 from ..analysis.compare import WINDOW_WALLS_POINTS
+from ..analysis.constants import effects, read_fitted
 from ..analysis.refit import (
     CONFIDENCE,
     Factor,
@@ -35,6 +36,7 @@ from ..analysis.refit import (
 from ..analysis.tradeoff import analyse, point_state, read_rungs, summary
 from ..core.errors import InputError
 from ..core.units import convert
+from ..results.comparison import read_comparison
 from ..results.reader import open_results, read_curve
 from ..results.runs import dataset
 from .collect import FileView, read_results_file
@@ -467,6 +469,92 @@ The model pages link here instead of quoting these numbers. Flow rates in ml/min
 in Q, levels the mesh levels of [Geometry and meshes](../models/geometry.md)."""
 
 
+#: the archived calibrations (`make calibrations`): one comparison file per rung
+CALIBRATIONS = "calibration_*.h5"
+
+
+def read_calibrations(archive: Path) -> list:
+    """The `fsi_knot.analysis.constants.Fitted` of every archived calibration file, by name;
+    `InputError` for a file that is not a comparison file holding a calibration."""
+    out = []
+    for path in sorted(archive.glob(CALIBRATIONS)):
+        try:
+            out.append((path.name, read_fitted(read_comparison(path)["attrs"])))
+        except ValueError as exc:
+            raise InputError(f"{path}: {exc}") from None
+    return out
+
+
+def _scaled(constant: str, v: float) -> str:
+    return num(v * (1e-6 if constant == "E" else 1e6), 4)
+
+
+def _calibrations_section(archive: Path) -> str:
+    head = (
+        "## The constant fitted on each rung {#calibrations}\n\n"
+        "E fitted to one printed measurement on rungs one correction apart "
+        "(`make calibrations`: `fsi-knot compare-experiments --calibrate-only`, "
+        "[Which physics moves the constant](../experiments.md#which-physics-moves-the-constant)). "
+        "E and its uncertainties in MPa (tau in um); the target "
+        "predicted with the stated constant, in the target's printed unit."
+    )
+    fitted = read_calibrations(archive)
+    if not fitted:
+        return head + (
+            f"\n\n*Not generated: no `{archive.name}/{CALIBRATIONS}` is there (`make calibrations` makes them, "
+            "archive/README.md says how a file is archived).*"
+        )
+    rows = []
+    for name, f in fitted:
+        rows.append(
+            [
+                f.name,
+                f"`{name}`",
+                f.constant,
+                _scaled(f.constant, f.value) if f.converged else f"failed: {f.message}",
+                _scaled(f.constant, f.sigma),
+                _scaled(f.constant, f.sigma_numerical),
+                _scaled(f.constant, f.stated),
+                f"{num(f.stated_prediction)} (measured {num(f.measured)}, {f.target})",
+            ]
+        )
+    text = (
+        head
+        + "\n\n**Fitted**\n\n"
+        + table(
+            [
+                "rung",
+                "file",
+                "constant",
+                "fitted",
+                "± printed precision",
+                "± numerical",
+                "stated",
+                "target at the stated value",
+            ],
+            rows,
+        )
+    )
+    eff = effects([f for _, f in fitted])
+    if eff:
+        erows = [
+            [
+                e["correction"],
+                e["from"],
+                e["to"],
+                num(e["ratio"]),
+                percent(e["prediction_change"]),
+                "yes" if e["significant"] else "no",
+            ]
+            for e in eff
+        ]
+        text += "\n\n**Which correction moves it** (fitted with it over fitted without it)\n\n" + table(
+            ["correction", "from", "to", "fitted ratio", "stated prediction change", "beyond the printed precision"],
+            erows,
+        )
+    return text
+
+
 def measured_page(archive: str | Path) -> str:
     """The page's markdown from the study files in the folder ``archive`` (`STUDIES`)."""
     archive = Path(archive)
@@ -480,6 +568,7 @@ def measured_page(archive: str | Path) -> str:
         _laws_section(archive, views),
         _probe_section(archive, views),
         _factors_section(archive, views),
+        _calibrations_section(archive),
     ]
     return "\n\n".join(sections).rstrip() + "\n"
 

@@ -220,3 +220,42 @@ def test_a_file_that_cannot_be_read_is_a_one_line_error(tmp_path, damage):
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("measured_page: error: ")
     assert not out.exists()
+
+
+# ---- the calibrations (`make calibrations`, archive/calibration_*.h5) ----------------------------
+def _calibration_files():
+    return sorted(ARCHIVE.glob("calibration_*.h5"))
+
+
+def test_a_fitted_constant_on_the_page_is_the_files(page):
+    files = _calibration_files()
+    if not files:
+        pytest.skip("no archive/calibration_*.h5 (make calibrations)")
+    rows = tables(section(page, "calibrations"))["**Fitted**"]
+    for path in files:
+        with h5py.File(path, "r") as f:
+            cal, rung = json.loads(f.attrs["calibration"]), json.loads(f.attrs["rung"])
+        row = row_at(rows, "file", f"`{path.name}`")
+        assert row["rung"] == rung["name"]
+        assert close(row["fitted"], cal["value"] * 1e-6) and close(row["stated"], cal["stated"] * 1e-6)
+        assert close(row["± printed precision"], cal["sigma"] * 1e-6)
+
+
+def test_the_correction_between_two_archived_rungs_is_their_ratio(page):
+    files = {p.name: p for p in _calibration_files()}
+    a, b = "calibration_lubrication_fvk_rigid.h5", "calibration_stokes_fvk_rigid.h5"
+    if not {a, b} <= set(files):
+        pytest.skip("the lubrication and Stokes calibrations are not both archived")
+    values = []
+    for name in (a, b):
+        with h5py.File(files[name], "r") as f:
+            values.append(json.loads(f.attrs["calibration"])["value"])
+    rows = tables(section(page, "calibrations"))["**Which correction moves it** (fitted with it over fitted without it)"]
+    row = row_at(rows, "correction", "3D Stokes flow")
+    assert row["from"] == "lubrication/fvk/rigid L0" and row["to"] == "stokes/fvk/rigid L0"
+    assert close(row["fitted ratio"], values[1] / values[0])
+
+
+def test_no_calibration_archived_is_a_stated_line(tmp_path):
+    text = measured_page(tmp_path)
+    assert "no `" in section(text, "calibrations") and "make calibrations" in section(text, "calibrations")
