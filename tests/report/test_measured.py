@@ -250,7 +250,8 @@ def test_the_correction_between_two_archived_rungs_is_their_ratio(page):
     for name in (a, b):
         with h5py.File(files[name], "r") as f:
             values.append(json.loads(f.attrs["calibration"])["value"])
-    rows = tables(section(page, "calibrations"))["**Which correction moves it** (fitted with it over fitted without it)"]
+    caption = "**Which correction moves it** (fitted with it over fitted without it)"
+    rows = tables(section(page, "calibrations"))[caption]
     row = row_at(rows, "correction", "3D Stokes flow")
     assert row["from"] == "lubrication/fvk/rigid L0" and row["to"] == "stokes/fvk/rigid L0"
     assert close(row["fitted ratio"], values[1] / values[0])
