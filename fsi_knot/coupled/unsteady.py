@@ -44,7 +44,9 @@ the coupled junction in time at the applied pressure ``dp``:
   reached by the transient: ``unsteady`` False, Q that steady state's); *steady*: the steady
   rung, tried from the transient's state when Q relaxes onto a value (`approaching`), converged;
   *relaxed*: the relaxation's predicted remaining change is at most `relax_tol` (``unsteady``
-  False, Q its extrapolated limit, `relaxed_limit`); *stationary*: the
+  False, Q its extrapolated limit, `relaxed_limit`); *quiet*: over the last `quiet_window` Q
+  stays within a band of `mean_tol` of its mean with no drift (`quiet_band`; ``unsteady`` True, Q
+  that window's mean, known to `mean_tol` whatever the flow does inside the band); *stationary*: the
   time means of Q over the last two windows differ by at most `mean_tol` (relative) and a window
   holds at least `periods` periods of the dominant frequency (``unsteady`` True, Q the last
   window's mean); at `t_max` without either the point is not converged (its Q is the last
@@ -101,6 +103,12 @@ class UnsteadyOptions:
     window: float = 15e-3  # averaging window (s)
     periods: float = 2.0  # a window must hold this many periods of the dominant frequency
     mean_tol: float = 2e-3  # stationary: the last two windows' means of Q differ by at most this
+    # quiet: over the last quiet_window after the ramp (longer than the longest period the flow
+    # shows, 7 ms), Q stays within a band of mean_tol of its mean, and the means of the window's
+    # halves differ by at most mean_tol/4 (no drift): the time mean is then known to mean_tol
+    # without two full windows (the conforming 28 kPa combined point stayed within 1.5e-3 from
+    # 3 ms on, and "stationary" needs 30 ms, 35 min at its 70 s per ms)
+    quiet_window: float = 8e-3
     settle_tol: float = 1e-8  # settled: Q of the last settle_steps steps within this of the last
     settle_steps: int = 10
     # approach to a steady state: when Q relaxes monotonically (three consecutive `probe_window`
@@ -147,6 +155,7 @@ class UnsteadyOptions:
             "window",
             "periods",
             "mean_tol",
+            "quiet_window",
             "settle_tol",
             "tol",
             "probe_window",
@@ -452,7 +461,7 @@ class UnsteadyRun:
     zeta_center: list = dataclasses.field(default_factory=list)
     coupling_iterations: list = dataclasses.field(default_factory=list)
     jacobians: list = dataclasses.field(default_factory=list)  # both channels' full Newton iterations
-    status: str = ""  # "settled", "stationary", "t_max", "failed"
+    status: str = ""  # "settled", "steady", "relaxed", "quiet", "stationary", "t_max", "failed"
     start_dp: float = 0.0  # the applied pressure of the state it started from (Pa; 0: rest)
 
 
@@ -628,6 +637,18 @@ def integrate_unsteady(
             f"relaxed onto a steady flow after {1e3 * t_end:.3g} ms of unsteady integration: Q extrapolated "
             f"{abs(limit / run.Q[-1] - 1):.1e} beyond the last step's (the steady rung did not converge there){before}"
         )
+    elif status == "quiet":
+        w = opt.quiet_window
+        out.Q, out.Q_rms = time_mean(run.t, run.Q, t_end - w, t_end)
+        out.frequency = dominant_frequency(run.t, run.Q, t_end - w, t_end)
+        out.unsteady, out.converged = True, True
+        band = quiet_band(run.t, run.Q, t_end - opt.ramp, opt)
+        out.message = (
+            f"unsteady, quiet: Q within a band of {band:.1e} of its time mean over the last {1e3 * w:.3g} ms "
+            f"(at most mean_tol = {opt.mean_tol:g}, no drift), rms {out.Q_rms / abs(out.Q):.2e} of it, "
+            f"dominant frequency {out.frequency:.4g} Hz (resolution {1 / w:.3g} Hz), "
+            f"after {1e3 * t_end:.3g} ms{before}"
+        )
     else:
         m2, rms = time_mean(run.t, run.Q, t_end - opt.window, t_end)
         m1, _ = time_mean(run.t, run.Q, t_end - 2 * opt.window, t_end - opt.window)
@@ -644,7 +665,8 @@ def integrate_unsteady(
     if status == "steady":
         pass  # the steady solve recorded its point for the predictor
     elif out.converged:  # the predictor of later points: the last window's mean deflection
-        mean_zeta = np.mean([z for _, z in recent], axis=0) if out.unsteady else zetas[0][1]
+        span = opt.quiet_window if status == "quiet" else opt.window
+        mean_zeta = np.mean([z for tt, z in recent if tt > t_end - span], axis=0) if out.unsteady else zetas[0][1]
         junction._converged.append((float(dp), np.asarray(mean_zeta).copy()))
         junction._converged = junction._converged[-4:]
     out.wall_time = time.perf_counter() - t_wall
@@ -823,8 +845,32 @@ def _place(junction, x: np.ndarray) -> None:
     junction.fluid.set_deflection(junction.zeta, motion)
 
 
+def quiet_band(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
+    """The band of Q over the last `UnsteadyOptions.quiet_window`, ``(max - min) / |mean|``, when
+    that window lies after the pressure stopped changing (``t_since``: the time since, s), holds at
+    least ten steps and shows no drift (its halves' means differ by at most ``mean_tol / 4`` of
+    the mean); None otherwise."""
+    w = opt.quiet_window
+    if len(t) == 0 or t_since < w:
+        return None
+    t, Q = np.asarray(t), np.asarray(Q)
+    t_end = t[-1]
+    inside = Q[t > t_end - w + 1e-15]
+    if inside.size < 10:
+        return None
+    m, _ = time_mean(t, Q, t_end - w, t_end)
+    a, _ = time_mean(t, Q, t_end - w, t_end - w / 2)
+    b, _ = time_mean(t, Q, t_end - w / 2, t_end)
+    if not (math.isfinite(m) and math.isfinite(a) and math.isfinite(b)) or m == 0:
+        return None
+    if abs(b - a) > 0.25 * opt.mean_tol * abs(m):
+        return None
+    return float((inside.max() - inside.min()) / abs(m))
+
+
 def _stop(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
-    """ "settled", "relaxed", "stationary" or "" (go on) after the last step (module docstring)."""
+    """ "settled", "relaxed", "quiet", "stationary" or "" (go on) after the last step (module
+    docstring)."""
     Q, t = run.Q, run.t
     n = opt.settle_steps
     if len(Q) >= n and max(abs(q - Q[-1]) for q in Q[-n:]) <= opt.settle_tol * abs(Q[-1]):
@@ -832,6 +878,9 @@ def _stop(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
     t_end = t[-1]
     if approaching(t, Q, t_end - opt.ramp, opt, tol=opt.relax_tol):
         return "relaxed"
+    band = quiet_band(t, Q, t_end - opt.ramp, opt)
+    if band is not None and band <= opt.mean_tol:
+        return "quiet"
     if t_end < 2 * opt.window:
         return ""
     m2, _ = time_mean(t, Q, t_end - opt.window, t_end)

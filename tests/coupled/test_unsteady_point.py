@@ -75,6 +75,30 @@ def test_stopping_rule_tells_stationary_settled_relaxed_and_drifting_signals_apa
     assert status == ""
 
 
+def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_window_mean():
+    """quiet_window 8 ms, ramp 2 ms, mean tolerance 2e-3: a 300 Hz wobble of ±0.6e-3 with noise
+    of 1e-4 (band about 1.6e-3) stops as quiet as soon as 8 ms after the ramp lie in the band
+    (at 10 ms), with Q its window mean (1 to 1e-4); the same wobble at ±1.5e-3 (band 3e-3) is
+    not quiet, and stops as stationary at 30 ms; a drift of 0.6e-3 per 4 ms inside the band
+    (halves' means 0.6e-3 apart, above mean_tol/4) never stops as quiet."""
+    opt = us.UnsteadyOptions()
+    t = np.arange(1, 601) * 1e-4
+    rng = np.random.default_rng(5)
+    noise = 1e-4 * rng.standard_normal(t.size)
+    wobble = np.sin(2 * np.pi * 300 * t)
+    Q = 1.0 + 0.6e-3 * wobble + noise
+    status, when = stop_time(t, Q, opt)
+    assert status == "quiet" and when == pytest.approx(opt.ramp + opt.quiet_window, abs=2e-4)
+    k = int(round(when / 1e-4))
+    band = us.quiet_band(t[:k], Q[:k], when - opt.ramp, opt)
+    assert band is not None and 1.2e-3 < band <= opt.mean_tol
+    assert us.time_mean(t[:k], Q[:k], when - opt.quiet_window, when)[0] == pytest.approx(1.0, abs=1e-4)
+    status, when = stop_time(t, 1.0 + 1.5e-3 * wobble + noise, opt)
+    assert status == "stationary" and when == pytest.approx(2 * opt.window, abs=2e-4)
+    Qd = 1.0 + 0.15 * t + 0.2e-3 * wobble  # 0.6e-3 per 4 ms: band 1.6e-3 over 8 ms
+    assert all(us._stop(run_of(t[:k], Qd[:k]), opt) != "quiet" for k in range(1, t.size + 1))
+
+
 def first_probe(t, Q, opt, t_since0=0.0) -> float:
     """The first step's time at which `approaching` says the steady rung may be tried (nan: never)."""
     for k in range(1, len(t) + 1):
