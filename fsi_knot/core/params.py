@@ -23,6 +23,9 @@ EDGES = ("immovable", "sliding")
 #: membrane laws: Föppl–von Kármán plate (moderate rotations, linear elasticity) and a thin
 #: incompressible neo-Hookean membrane with bending (finite strain, follower pressure)
 MEMBRANE_MODELS = ("fvk", "neo-hookean")
+#: largest membrane pre-tension N0 (N/m): far above any elastic membrane's (the paper's PDMS sheet has
+#: E tau / (1 - nu^2) = 56 N/m; a 100 um steel foil 2e7 N/m)
+MAX_PRESTRESS = 1e6
 #: the PDMS around the channels: rigid, or a linear plane-strain slab (docs/models/walls.md)
 WALL_MODELS = ("rigid", "compliant")
 
@@ -158,6 +161,10 @@ class Membrane(Validated):
     ``edges``: in-plane condition on the clamped edges, ``immovable`` (u = 0) or ``sliding``
     (only the normal in-plane displacement held). nu defaults to 0.5 (the paper gives none).
     ``model``: the membrane law (`MEMBRANE_MODELS`; ``docs/models/membrane.md``).
+    ``prestress``: a uniform isotropic in-plane pre-tension N0 (N/m, a stress resultant) of the
+    flat membrane, e.g. a residual tension of the bonded, clamped PDMS sheet. An assumption, not a
+    value of the paper (which gives none): default 0. A compressive one (N0 < 0) would make the
+    flat state buckle and is refused (``docs/models/membrane.md``, "Pre-stress").
     """
 
     section: ClassVar[str] = "membrane"
@@ -166,6 +173,7 @@ class Membrane(Validated):
     nu: float = quantity(0.5, U.DIMENSIONLESS, gt=-1.0, le=0.5, doc="Poisson ratio")
     edges: str = choice("immovable", EDGES, "in-plane edge condition")
     model: str = choice("fvk", MEMBRANE_MODELS, "membrane law")
+    prestress: float = quantity(0.0, U.TENSION, ge=0.0, le=MAX_PRESTRESS, doc="uniform in-plane pre-tension N0")
 
     @property
     def bending_stiffness(self) -> float:

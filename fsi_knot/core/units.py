@@ -23,6 +23,7 @@ FLOW_RATE: Dim = (3, 0, -1)
 VOLUME: Dim = (3, 0, 0)
 RESISTANCE: Dim = (-4, 1, -1)  # Pa s / m^3
 COMPLIANCE: Dim = (4, -1, 2)  # m^3 / Pa
+TENSION: Dim = (0, 1, -2)  # N/m: a force per length (a membrane's stress resultant)
 
 _DIM_NAMES = {
     DIMENSIONLESS: "1",
@@ -36,6 +37,7 @@ _DIM_NAMES = {
     VOLUME: "m^3",
     RESISTANCE: "Pa s/m^3",
     COMPLIANCE: "m^3/Pa",
+    TENSION: "N/m",
 }
 
 _KIND = {
@@ -50,6 +52,7 @@ _KIND = {
     VOLUME: "volume",
     RESISTANCE: "hydraulic resistance",
     COMPLIANCE: "compliance",
+    TENSION: "tension (force per length)",
 }
 
 # symbol -> (factor to SI, dimension); prefixes are applied on top of these.
@@ -216,6 +219,7 @@ _DISPLAY = {
     LENGTH: ("nm", "µm", "mm", "m"),
     VISCOSITY: ("mPa s", "Pa s"),
     TIME: ("ms", "s"),
+    TENSION: ("mN/m", "N/m", "kN/m"),
 }
 
 

@@ -26,6 +26,14 @@ Föppl–von Kármán (FvK) stored energy (J; the law `fsi_knot.membrane.laws.Fv
   F over interior facets (jump of the normal slope) and boundary facets (Nitsche terms imposing
   the clamped condition ∂ₙζ = 0; ζ = 0 itself is imposed strongly by the solver).
 
+Pre-stress (a uniform isotropic in-plane pre-tension N0, N/m, `fsi_knot.core.params.Membrane`;
+absent when N0 = 0): in FvK the stress resultant becomes ``N0 I + N(ε)``, i.e. the energy gains the
+work of N0 on the strain, ``∫ N0 tr(ε) dx`` (`prestress_energy`); for the neo-Hookean law the work of
+a constant surface tension on the change of area, ``∫ N0 (J_s − 1) dX``, ``J_s = |a₁ × a₂| =
+sqrt(det C)`` (`surface_tension_energy`). Both linearise to ``½ ∫ N0 |∇ζ|² dx`` in ζ; their in-plane
+parts (``N0 div u``; ``N0 (det F − 1)`` at ζ = 0, a null Lagrangian) do no work on a u held normal
+to the edges (immovable or sliding): a uniform N0 is self-equilibrated in the plane.
+
 Load work (J, linear in the virtual displacement (δu, δζ)): a dead load along ζ,
 ``∫ q δζ dX`` (`dead_pressure_work`, FvK), or a follower pressure on the deformed surface,
 ``∫ q n·δφ da = ∫ q (a₁ × a₂)·δφ dX`` (`follower_pressure_work`).
@@ -85,6 +93,34 @@ def bending_energy(zeta, B, nu, alpha, mesh, clamped: bool = True):
         mnn = ufl.inner(M * n, n)
         energy += (-mnn * slope + 0.5 * alpha * B / h * slope**2) * ufl.ds
     return energy
+
+
+def prestress_energy(u, zeta, N0):
+    """Work of a uniform isotropic pre-tension N0 (N/m) on the FvK strain, ``∫ N0 tr(ε) dx`` (J).
+
+    Its variation is ``∫ N0 I : δε dx``: with `membrane_energy` the stress resultant is
+    ``N0 I + N(ε)``, so that the transverse equilibrium carries ``(N0 I + N) : ∇∇ζ``.
+    """
+    return N0 * ufl.tr(membrane_strain(u, zeta)) * ufl.dx
+
+
+def area_change(u, zeta):
+    """Change of the mid-surface's area per reference area, ``J_s − 1 = sqrt(det C) − 1`` (1).
+
+    ``J_s = |a₁ × a₂|`` (`deformed_tangents`); with C = I + 2E, ``det C = 1 + x``,
+    ``x = 2 tr E + 4 det E`` (E the full Green–Lagrange strain), written ``x / (1 + sqrt(1 + x))``:
+    no round-off from ``sqrt(det C) − 1`` at small strain.
+    """
+    E = green_lagrange_strain(u, zeta)
+    x = 2.0 * ufl.tr(E) + 4.0 * ufl.det(E)
+    return x / (1.0 + ufl.sqrt(1.0 + x))
+
+
+def surface_tension_energy(u, zeta, N0, dx=None):
+    """Work of a constant isotropic surface tension N0 (N/m) on the change of area,
+    ``∫ N0 (J_s − 1) dX`` (J): N0 times the deformed area less the window's. Its Cauchy stress
+    resultant is N0 I on the deformed surface, whatever the deformation."""
+    return N0 * area_change(u, zeta) * (ufl.dx if dx is None else dx)
 
 
 def right_cauchy_green(u, zeta):

@@ -6,9 +6,13 @@
   Table 35 print 0.00126; Taylor & Govindjee 2004 give 0.0012653). The function computes alpha
   for any aspect ratio by Chebyshev collocation of the clamped biharmonic problem.
 - `strip_solution`: the paper's §3.1 long strip (width w, clamped at x = ±w/2) with bending
-  and a self-consistent tension ``T = (C / 2w) ∫ ζ'^2 dx``, solved exactly for T by a scalar
+  and a self-consistent tension ``T = N0 + (C / 2w) ∫ ζ'^2 dx``, solved exactly for T by a scalar
   root find. ``C = E τ / (1 - ν²)`` (plane strain, the limit a long clamped window tends to) by
-  default, or ``E τ`` as printed in the paper (``plane_strain=False``).
+  default, or ``E τ`` as printed in the paper (``plane_strain=False``); N0 the membrane's
+  pre-stress (``membrane.prestress``, 0 by default). At N0 > 0 and a vanishing load T = N0: the
+  classical clamped strip under a uniform load with axial tension, ``B ζ'''' − N0 ζ'' = q``
+  (`strip_profile`, closed form in sinh/cosh with β = w sqrt(N0/B)); for ``β ≫ 1`` the string
+  ``ζ = q (w²/4 − x²) / (2 N0)`` (`string_deflection`).
 
 Note: the paper prints the bending limit as ``Δp (x-w/2)^2 (x+w/2)^2 / (96 B)``; the clamped beam
 gives ``/(24 B)`` (centre ``Δp w^4 / (384 B)``), which is what the exact profile tends to.
@@ -161,18 +165,22 @@ class StripSolution:
 
 
 def strip_solution(q: float, membrane: Membrane, width: float, *, plane_strain: bool = True) -> StripSolution:
-    """Solve ``B ζ'''' - T ζ'' = q``, ζ = ζ' = 0 at ±w/2, ``T = (C/2w) ∫ ζ'^2 dx`` for T.
+    """Solve ``B ζ'''' - T ζ'' = q``, ζ = ζ' = 0 at ±w/2, ``T = N0 + (C/2w) ∫ ζ'^2 dx`` for T.
 
-    ``C = E τ/(1-ν²)`` when ``plane_strain`` (a long window), else ``E τ`` (the paper's eq.).
-    With ζ = (q w⁴/B) f(x/w; β) and T = β² B / w², the tension condition reads
-    ``β² / I(β) = C q² w⁸ / (2 B³)``, whose left side increases monotonically from 0 to ∞;
-    solved for ln β by Brent's method. Sign of q gives the sign of ζ (T is even in q).
+    ``C = E τ/(1-ν²)`` when ``plane_strain`` (a long window), else ``E τ`` (the paper's eq.);
+    ``N0 = membrane.prestress``. With ζ = (q w⁴/B) f(x/w; β) and T = β² B / w², the tension
+    condition reads ``(β² − β0²) / I(β) = C q² w⁸ / (2 B³)``, β0 = w sqrt(N0/B), whose left side
+    increases monotonically from 0 to ∞ for β > β0; solved for ln β (N0 = 0) or ln(β² − β0²)
+    (N0 > 0) by Brent's method. Sign of q gives the sign of ζ (T is even in q).
     """
     B = membrane.bending_stiffness
     C = membrane.stretching_stiffness if plane_strain else membrane.E * membrane.thickness
+    N0 = membrane.prestress
     if q == 0.0:
-        return StripSolution(width, 0.0, B, C, 0.0, 0.0, 0.0)
+        return StripSolution(width, 0.0, B, C, N0, width * math.sqrt(N0 / B), 0.0)
     rhs = math.log(C) + 2.0 * math.log(abs(q)) + 8.0 * math.log(width) - math.log(2.0) - 3.0 * math.log(B)
+    if N0 > 0.0:
+        return _prestressed_strip(q, width, B, C, N0, rhs)
 
     def g(lnb: float) -> float:
         b = math.exp(lnb)
@@ -186,6 +194,52 @@ def strip_solution(q: float, membrane: Membrane, width: float, *, plane_strain: 
     f0, _ = strip_profile(np.array([0.0]), beta)
     zc = q * width**4 / B * float(f0[0])
     return StripSolution(width, q, B, C, beta**2 * B / width**2, beta, zc)
+
+
+def _prestressed_strip(q: float, width: float, B: float, C: float, N0: float, rhs: float) -> StripSolution:
+    """`strip_solution` with a pre-stress: the root of ``g(s) = s − ln I(β(s)) − rhs``, ``β² = β0²
+    + e^s``, increasing in s (I decreases with β); ``g >= 0`` from ``s = rhs + ln I(β0)`` on."""
+    b0sq = width**2 * N0 / B
+
+    def g(s: float) -> float:
+        return s - math.log(strip_slope_integral(math.sqrt(b0sq + math.exp(s)))) - rhs
+
+    hi = rhs + math.log(strip_slope_integral(math.sqrt(b0sq))) + 1e-9
+    lo = hi - 8.0
+    while g(lo) > 0.0:
+        lo -= 8.0
+    beta = math.sqrt(b0sq + math.exp(brentq(g, lo, hi, xtol=1e-14, rtol=1e-14, maxiter=200)))
+    f0, _ = strip_profile(np.array([0.0]), beta)
+    zc = q * width**4 / B * float(f0[0])
+    return StripSolution(width, q, B, C, beta**2 * B / width**2, beta, zc)
+
+
+def string_deflection(q: float, tension: float, width: float, x) -> np.ndarray:
+    """The string (tension T, no bending) across a strip clamped at x = ±w/2 under a uniform load q:
+    ``ζ = q (w²/4 − x²) / (2 T)`` (m), i.e. ``q X (w − X) / (2 T)`` with X = x + w/2 from an edge."""
+    x = np.asarray(x, dtype=float)
+    return q * (0.25 * width**2 - x**2) / (2.0 * tension)
+
+
+def tensioned_rectangle_deflection(q: float, tension: float, a: float, b: float, x, z, terms: int = 200) -> np.ndarray:
+    """A membrane of uniform tension T (no bending) over the clamped a x b rectangle |x| <= a/2,
+    |z| <= b/2 under a uniform load q: ``−T ∇²ζ = q``, ζ = 0 on the edges (m). The string across
+    x less the harmonic functions that clamp the ends z = ±b/2 (a cosine series, odd n):
+
+        ζ = (4 q a² / (T π³)) Σ (−1)^((n−1)/2) n⁻³ cos(nπx/a) [1 − cosh(nπz/a) / cosh(nπb/(2a))]
+
+    (from ``a²/4 − x² = (8a²/π³) Σ (−1)^((n−1)/2) n⁻³ cos(nπx/a)``); at b ≫ a the centre tends to
+    the string's `string_deflection` as ``1 − (32/π³) / cosh(πb/(2a))``.
+    """
+    x, z = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(z, dtype=float))
+    ends = np.zeros(x.shape)  # the harmonic part: exponentially convergent inside the rectangle
+    for i in range(terms):
+        n = 2 * i + 1
+        k = n * math.pi / a
+        # cosh(k z) / cosh(k b / 2), overflow-free for |z| <= b/2
+        ratio = np.exp(k * (np.abs(z) - b / 2)) * (1.0 + np.exp(-2.0 * k * np.abs(z))) / (1.0 + math.exp(-k * b))
+        ends += (-1.0) ** i / n**3 * np.cos(k * x) * ratio
+    return string_deflection(q, tension, a, x) - 4.0 * q * a**2 / (tension * math.pi**3) * ends
 
 
 def strip_beta_stretching_limit(q: float, membrane: Membrane, width: float, *, plane_strain: bool = True) -> float:

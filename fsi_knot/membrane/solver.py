@@ -160,8 +160,9 @@ class MembraneSolver:
     Parameters
     ----------
     mesh : dolfinx Mesh, 2D triangles, gdim 2, an axis-aligned rectangle (x[0] = x, x[1] = z), m.
-    membrane : thickness, E, nu, the law ``model`` and in-plane ``edges`` ("immovable": u = 0;
-        "sliding": u·n = 0).
+    membrane : thickness, E, nu, the law ``model``, in-plane ``edges`` ("immovable": u = 0;
+        "sliding": u·n = 0) and ``prestress`` (a uniform in-plane pre-tension N0, N/m, in the
+        law's energy; the scales below stay the elastic ones).
     lower_depth, upper_depth : optional walls the membrane can touch: the lower / upper channel
         (`channel_depth`, or the `Channel` itself), or a uniform depth (m). The gap
         ``(1-eps_gap) h(x) ∓ ζ >= 0`` holds at the deformed surface's actual in-plane position x

@@ -9,6 +9,10 @@ One law per module, each a frozen, self-validating dataclass (SI units) built fr
 - `NeoHookean` (``"neo-hookean"``, `fsi_knot.membrane.laws.neo_hookean`): thin incompressible
   neo-Hookean membrane at finite strain, C0 interior-penalty bending, follower pressure.
 
+Both take the membrane's uniform pre-stress N0 (``membrane.prestress``): FvK as ``N0 I`` added to
+its stress resultant, the neo-Hookean law as a constant surface tension on the change of area; a
+constant ``N0`` of the forms only when N0 > 0 (`fsi_knot.membrane.laws.fvk.with_prestress`).
+
 The solver (`fsi_knot.membrane.solver.MembraneSolver`) depends only on the `MembraneLaw`
 protocol: it owns the unknowns (mixed P2 × P2: in-plane u, 2 components, and deflection ζ), the
 boundary conditions, the contact bounds, the continuation and SNES; a law owns the physics. All

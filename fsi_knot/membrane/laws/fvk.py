@@ -9,6 +9,12 @@ with the C0 interior-penalty bending of ∇∇ζ (`fsi_knot.membrane.forms.bendi
 B = E τ³ / (12 (1 − ν²))). The load is a dead load along ζ, ``∫ q δζ dX`` (the FvK
 approximation of the pressure on the deformed surface). Valid for small strains and slopes
 (a warning above |∇ζ| = 1).
+
+**Pre-stress** (``membrane.prestress`` = N0 > 0, N/m): the stress resultant is ``N0 I + N(ε)``,
+the energy gains ``∫ N0 tr(ε) dx`` (`fsi_knot.membrane.forms.prestress_energy`), so the transverse
+equilibrium reads ``B ∇⁴ζ − (N0 I + N):∇∇ζ = q``. The elastic law about the pre-stressed flat state
+is the stress-free one (valid for N0 ≪ E τ). With N0 = 0 the term is absent (the forms are the
+law's without pre-stress).
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from typing import ClassVar, Mapping
 import ufl
 
 from ...core import units as U
-from ...core.params import Membrane, Validated, quantity
+from ...core.params import MAX_PRESTRESS, Membrane, Validated, quantity
 from .. import forms
 
 #: interior-penalty parameter alpha (sigma = alpha B / h), the dolfinx demo's value. Measured on the
@@ -28,6 +34,12 @@ from .. import forms
 DEFAULT_PENALTY = 8.0
 
 _PENALTY = dict(gt=0.0, le=1e6, doc="interior-penalty parameter alpha of the C0 bending term")
+
+
+def with_prestress(constants: dict, prestress: float) -> dict:
+    """A law's constants with ``N0`` (N/m) added when the pre-stress is not zero: a membrane without
+    one compiles the forms it had before pre-stress existed (bit for bit the same solution)."""
+    return {**constants, "N0": prestress} if prestress else constants
 
 
 @dataclass(frozen=True)
@@ -42,10 +54,13 @@ class FvK(Validated):
     E: float = quantity(1.2e6, U.PRESSURE, gt=0.0, le=1e12, doc="Young's modulus")
     nu: float = quantity(0.5, U.DIMENSIONLESS, gt=-1.0, le=0.5, doc="Poisson ratio")
     penalty: float = quantity(DEFAULT_PENALTY, U.DIMENSIONLESS, **_PENALTY)
+    prestress: float = quantity(0.0, U.TENSION, ge=0.0, le=MAX_PRESTRESS, doc="uniform in-plane pre-tension N0")
 
     @classmethod
     def from_membrane(cls, membrane: Membrane, penalty: float = DEFAULT_PENALTY) -> FvK:
-        return cls(thickness=membrane.thickness, E=membrane.E, nu=membrane.nu, penalty=penalty)
+        return cls(
+            thickness=membrane.thickness, E=membrane.E, nu=membrane.nu, penalty=penalty, prestress=membrane.prestress
+        )
 
     @property
     def stretching_stiffness(self) -> float:
@@ -59,11 +74,16 @@ class FvK(Validated):
 
     @property
     def constants(self) -> dict[str, float]:
-        return dict(C=self.stretching_stiffness, B=self.bending_stiffness, nu=self.nu, alpha=self.penalty)
+        """C, B, nu, alpha, and N0 when there is a pre-stress (`with_prestress`)."""
+        return with_prestress(
+            dict(C=self.stretching_stiffness, B=self.bending_stiffness, nu=self.nu, alpha=self.penalty), self.prestress
+        )
 
     def strain_energy(self, u, zeta, mesh, k: Mapping | None = None):
         k = self.constants if k is None else k
         stretch = forms.membrane_energy(u, zeta, k["C"], k["nu"])
+        if "N0" in k:
+            stretch = stretch + forms.prestress_energy(u, zeta, k["N0"])
         return stretch + forms.bending_energy(zeta, k["B"], k["nu"], k["alpha"], mesh)
 
     def load_work(self, q, u, zeta, du, dzeta, k: Mapping | None = None):

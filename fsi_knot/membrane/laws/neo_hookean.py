@@ -36,6 +36,18 @@ In the devices the floor (h0 = 120–250 µm) is reached near 20 kPa, where this
 the deformed normal across facets and a nonlinear Nitsche clamp (a non-convex bending energy,
 more Newton steps); the linearised term keeps the two laws identical in the linear limit.
 
+**Pre-stress** (``membrane.prestress`` = N0 > 0, N/m): the work of a constant isotropic surface
+tension on the change of area of the mid-surface, ``∫ N0 (J_s − 1) dX`` with ``J_s = |a₁ × a₂| =
+sqrt(det C)`` (`fsi_knot.membrane.forms.surface_tension_energy`): N0 times the deformed area less
+the window's. Why this form: it is the simplest energy whose stress is N0 I on the deformed
+surface (a tension that neither grows nor fades with the deformation), it needs no new reference
+state (the elastic energy stays the stress-free one of the flat window), it vanishes for in-plane
+motions that keep the edges (``∫ (det F − 1) dX`` is a null Lagrangian), and it linearises to the
+FvK pre-stress ``½ ∫ N0 |∇ζ|² dX``: the two laws stay identical in the linear limit. A pre-stretched
+elastic sheet (an unstressed state smaller than the window) would differ by an in-plane stiffening
+of relative order N0 / (μτ), small for N0 ≪ μτ (14 N/m for the paper's membrane). With N0 = 0 the
+term is absent.
+
 Strain and curvature for the output: the full Green–Lagrange strain, and ∇∇ζ as above. The
 displaced volume counts the in-plane motion, ``∫ ζ det(I + ∇u) dX``.
 """
@@ -49,9 +61,9 @@ import ufl
 
 from ...core import units as U
 from ...core.errors import InputError
-from ...core.params import Membrane, Validated, integer, quantity
+from ...core.params import MAX_PRESTRESS, Membrane, Validated, integer, quantity
 from .. import forms
-from .fvk import _PENALTY, DEFAULT_PENALTY
+from .fvk import _PENALTY, DEFAULT_PENALTY, with_prestress
 
 #: the only Poisson ratio of an incompressible solid (E = 3 mu)
 INCOMPRESSIBLE_NU = 0.5
@@ -88,6 +100,7 @@ class NeoHookean(Validated):
     mu: float = quantity(0.4e6, U.PRESSURE, gt=0.0, le=1e12, doc="shear modulus mu = E/3")
     penalty: float = quantity(DEFAULT_PENALTY, U.DIMENSIONLESS, **_PENALTY)
     quadrature_degree: int = integer(4, ge=1, le=20, doc="quadrature degree of the finite-strain terms")
+    prestress: float = quantity(0.0, U.TENSION, ge=0.0, le=MAX_PRESTRESS, doc="uniform in-plane pre-tension N0")
 
     @classmethod
     def from_membrane(cls, membrane: Membrane, penalty: float = DEFAULT_PENALTY) -> NeoHookean:
@@ -97,7 +110,7 @@ class NeoHookean(Validated):
                 f"membrane.nu = {membrane.nu:g}: the neo-hookean membrane is incompressible, "
                 f"nu must be {INCOMPRESSIBLE_NU:g}"
             )
-        return cls(thickness=membrane.thickness, mu=membrane.E / 3.0, penalty=penalty)
+        return cls(thickness=membrane.thickness, mu=membrane.E / 3.0, penalty=penalty, prestress=membrane.prestress)
 
     @property
     def bending_stiffness(self) -> float:
@@ -106,7 +119,9 @@ class NeoHookean(Validated):
 
     @property
     def constants(self) -> dict[str, float]:
-        return dict(mu_tau=self.mu * self.thickness, B=self.bending_stiffness, nu=INCOMPRESSIBLE_NU, alpha=self.penalty)
+        """mu_tau, B, nu, alpha, and N0 when there is a pre-stress (`with_prestress`)."""
+        k = dict(mu_tau=self.mu * self.thickness, B=self.bending_stiffness, nu=INCOMPRESSIBLE_NU, alpha=self.penalty)
+        return with_prestress(k, self.prestress)
 
     def _dx(self):
         return ufl.dx(metadata={"quadrature_degree": self.quadrature_degree})
@@ -114,7 +129,10 @@ class NeoHookean(Validated):
     def strain_energy(self, u, zeta, mesh, k: Mapping | None = None):
         k = self.constants if k is None else k
         W = stretching_energy_density(forms.green_lagrange_strain(u, zeta), k["mu_tau"])
-        return W * self._dx() + forms.bending_energy(zeta, k["B"], k["nu"], k["alpha"], mesh)
+        energy = W * self._dx() + forms.bending_energy(zeta, k["B"], k["nu"], k["alpha"], mesh)
+        if "N0" in k:
+            energy = energy + forms.surface_tension_energy(u, zeta, k["N0"], dx=self._dx())
+        return energy
 
     def load_work(self, q, u, zeta, du, dzeta, k: Mapping | None = None):
         return forms.follower_pressure_work(q, u, zeta, du, dzeta, dx=self._dx())
