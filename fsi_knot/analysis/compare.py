@@ -6,10 +6,11 @@ paper").
    rung (`Rung`: fluid, membrane law, walls, level; `choose_rung`, where ``auto``'s choice enters),
    each knot solved directly along a pressure sweep (`Curves`), every point with its estimated
    numerical error (`point_error`) and every prediction with its rung (`Row.rung`).
-2. **Calibrate** one constant (`CONSTANTS`: E, or τ) on one printed measurement (default the
-   rectifier's Q- = -6.8 ml/min; an ``inferred`` entry is refused: `target_entry`) by secant steps
-   (`calibrate`), with its uncertainty from the target's printed precision through the local slope
-   (`Calibration`), then predict every other value with it.
+2. **Calibrate** one constant (`CONSTANTS`: E, τ, or a membrane pre-stress N0) on one printed
+   measurement (default the rectifier's Q- = -6.8 ml/min; an ``inferred`` entry is refused:
+   `target_entry`) by secant steps (`calibrate_constant`, `calibrate`), with its uncertainty from the
+   target's printed precision through the local slope (`Calibration`), then predict every other
+   value with it.
 3. Beside them: the reduced model (paper constants), the actuation pressures with fitted slopes over
    several ranges (`fit_range_rows`), and the junction's relaxation time against the time-dependent
    experiments' periods (`relaxation`).
@@ -33,7 +34,7 @@ import numpy as np
 from ..core import units as U
 from ..core.errors import InputError, SolverError
 from ..core.knots import Knot
-from ..core.params import KNOT_FIDELITIES, MEMBRANE_MODELS, WALL_MODELS
+from ..core.params import KNOT_FIDELITIES, MAX_PRESTRESS, MEMBRANE_MODELS, WALL_MODELS
 from ..core.scene import Scene
 from ..results.comparison import RUNGLESS
 from .experiments import (
@@ -60,6 +61,7 @@ ML_MIN = U.parse_unit(ML_UNIT)[0]
 CONSTANTS = {
     "E": ("the membrane's Young's modulus (the walls keep the scene's)", "MPa"),
     "tau": ("the membrane's thickness", "um"),
+    "prestress": ("the membrane's uniform in-plane pre-tension N0 (stated: none)", "N/m"),
 }
 #: the default calibration target: the rectifier's plateau at -40 kPa (§5.2), printed as -6.8 ml/min
 DEFAULT_TARGET = "rectifier_limit_minus"
@@ -208,13 +210,15 @@ def stated_constant(scene: Scene, name: str) -> float:
         return m.E
     if name == "tau":
         return m.thickness
+    if name == "prestress":
+        return m.prestress
     raise InputError(f"--constant {name!r}: must be one of {', '.join(CONSTANTS)}")
 
 
 def with_constant(scene: Scene, name: str, value: float) -> Scene:
     """The scene with the constant ``name`` at ``value`` (SI). E is the membrane's: the walls keep
     their modulus (the scene's walls.E, or the membrane's stated E when it is None), so that a
-    fitted E changes the membrane only."""
+    fitted E changes the membrane only. ``prestress``: the membrane's N0 (N/m)."""
     dev = scene.device
     if name == "E":
         E_walls, _ = dev.walls.elastic(dev.membrane)
@@ -225,9 +229,22 @@ def with_constant(scene: Scene, name: str, value: float) -> Scene:
         )
     elif name == "tau":
         dev = dataclasses.replace(dev, membrane=dataclasses.replace(dev.membrane, thickness=float(value)))
+    elif name == "prestress":
+        dev = dataclasses.replace(dev, membrane=dataclasses.replace(dev.membrane, prestress=float(value)))
     else:
         raise InputError(f"--constant {name!r}: must be one of {', '.join(CONSTANTS)}")
     return scene.replace(device=dev)
+
+
+def prestress_scale(scene: Scene, dp: float) -> float:
+    """The pre-stress N0 (N/m) comparable to the tension the membrane's own stretching carries at
+    the pressure ``|dp|`` (Pa): the long clamped strip's in its stretching limit, ``T = (C dp² w² /
+    24)^(1/3)`` (`fsi_knot.membrane.reference.strip_beta_stretching_limit`: T = β² B / w²), C = E τ /
+    (1 − ν²), w the narrower channel. N0 = T at that pressure cuts the strip's deflection by 1.47:
+    the start of a pre-stress calibration (15 N/m for the paper's membrane at 40 kPa)."""
+    m, dev = scene.device.membrane, scene.device
+    w = min(dev.upper.width, dev.lower.width)
+    return (m.stretching_stiffness * dp**2 * w**2 / 24.0) ** (1.0 / 3.0)
 
 
 def with_modulus(scene: Scene, E: float) -> Scene:
@@ -839,6 +856,57 @@ def calibrate(
             bracket = ga * gb < 0
 
 
+def calibrate_constant(
+    f: Callable[[float], float],
+    target: float,
+    name: str,
+    stated: float,
+    y0: float | None = None,
+    scale: float | None = None,
+    rtol: float = 1e-3,
+    max_evaluations: int = 10,
+) -> tuple[float, list[tuple[float, float]], float]:
+    """The constant ``name`` with f(x) = target, as `calibrate` (x, evaluations, last secant slope).
+
+    E and τ: the secant in log x from the ``stated`` value (``y0`` = f(stated) if known). The
+    pre-stress is stated as 0, where no log-secant can start, and must stay > 0: the secant starts
+    from ``scale`` (`prestress_scale` at the target's pressure) and its half, within [scale/1000,
+    min(100 scale, `MAX_PRESTRESS`)]. f(0) is kept among the evaluations (it is the stated
+    prediction); it is the fit when it already meets the target, and when f(scale) lies farther
+    from the target than f(0) on the same side, no N0 > 0 reaches it (a pre-stress only stiffens:
+    the target asks for a softer membrane) and `SolverError` says so after one evaluation."""
+    if name != "prestress":
+        return calibrate(f, target, stated, y0, rtol=rtol, max_evaluations=max_evaluations)
+    if target == 0:
+        raise InputError("calibration target 0: the secant works on log |f|")
+    if not (scale is not None and scale > 0 and math.isfinite(scale)):
+        raise InputError(f"prestress calibration: the start {scale!r} N/m must be a positive number")
+    y0 = float(f(stated)) if y0 is None else float(y0)
+    first = [(float(stated), y0)]
+    if np.sign(y0) == np.sign(target) and abs(math.log(abs(y0) / abs(target))) <= math.log1p(rtol):
+        return float(stated), first, math.nan
+    x0 = min(scale, MAX_PRESTRESS)
+    y1 = float(f(x0))
+    if math.isfinite(y1) and y0 and y1 and np.sign(y0) == np.sign(y1) == np.sign(target):
+        g0, g1 = math.log(abs(y0) / abs(target)), math.log(abs(y1) / abs(target))
+        if g0 * g1 > 0 and abs(g1) >= abs(g0):
+            raise SolverError(
+                f"calibration: no pre-stress N0 > 0 reaches the target {target:.5g}: f(0) = {y0:.5g}, "
+                f"f({x0:.4g} N/m) = {y1:.5g} lies farther from it (a pre-stress stiffens the membrane; the target "
+                "asks for a softer one)"
+            )
+    x, evals, slope = calibrate(
+        f,
+        target,
+        x0,
+        y1,
+        bounds=(x0 / 1000.0, min(100.0 * x0, MAX_PRESTRESS)),
+        rtol=rtol,
+        max_evaluations=max_evaluations - 1,
+    )
+    return x, first + evals, slope
+
+
 def _pre(evals, x0, y0, target):
     evals.append((x0, float(y0)))
     return math.log(abs(y0) / abs(target))
@@ -988,8 +1056,13 @@ def compare_experiments(
         raise SolverError(f"{e.id}: no prediction at {constant} = {value:.5g} (a point did not converge)")
 
     y0 = predicted(stated)
+    # a pre-stress calibration starts at the N0 of the target's pressure (`prestress_scale`)
+    target_scene = rectifier if Knot.parse(tk).letters else scene
+    scale = prestress_scale(target_scene, abs(e.at) if e.at else scene.pressure.dp_max)
     try:
-        x, evals, slope = calibrate(predicted, e.value, stated, y0, rtol=rtol, max_evaluations=max_evaluations)
+        x, evals, slope = calibrate_constant(
+            predicted, e.value, constant, stated, y0, scale, rtol=rtol, max_evaluations=max_evaluations
+        )
         converged, msg = True, ""
     except SolverError as exc:
         x, evals, slope, converged, msg = math.nan, [], math.nan, False, str(exc)
@@ -1064,7 +1137,11 @@ def _target_error(curves, value, ex, e, grids, rect) -> float:
 
 
 def _local_slope(evals, x):
-    pts = sorted(evals, key=lambda p: abs(math.log(p[0] / x)))[:2]
+    """d ln|y| / d ln x between the two evaluations nearest x (in log x; x > 0 only: a pre-stress
+    calibration's f(0) has no log)."""
+    if not x > 0:
+        return math.nan
+    pts = sorted((p for p in evals if p[0] > 0), key=lambda p: abs(math.log(p[0] / x)))[:2]
     if len(pts) < 2 or pts[0][0] == pts[1][0]:
         return math.nan
     (x1, y1), (x2, y2) = pts

@@ -17,6 +17,9 @@ from .common import add_command, add_scene_argument, emit_json, progress_bar, sc
 log = logging.getLogger(__name__)
 
 FLUIDS = ("auto", "lubrication", "stokes", "navier-stokes")
+#: --constant: the names of `fsi_knot.analysis.compare.CONSTANTS` (a test keeps them the same; the
+#: parser does not import the analysis)
+CONSTANT_CHOICES = ("E", "tau", "prestress")
 
 
 def register(sub) -> None:
@@ -24,8 +27,8 @@ def register(sub) -> None:
         sub,
         "compare-experiments",
         help="predict every quoted value from first principles, then with one constant fitted to a printed value",
-        description="Predict every value the paper quotes with the scene's stated constants (E, tau) on one rung "
-        "(--fidelity, --membrane, --walls, --level; auto: the automatic choice), each knot solved directly "
+        description="Predict every value the paper quotes with the scene's stated constants (E, tau, no pre-stress) "
+        "on one rung (--fidelity, --membrane, --walls, --level; auto: the automatic choice), each knot solved directly "
         "along a pressure sweep with the estimated numerical error of every point; then fit ONE constant "
         "(--constant) to ONE printed measurement (--target; values inferred through a model are refused) and "
         "predict everything again with it; beside the paper's reduced model. Every point is stored as soon as "
@@ -50,7 +53,14 @@ def register(sub) -> None:
         help="the printed measurement the constant is fitted to (an id of experiments.toml; default "
         "rectifier_limit_minus, Q- = -6.8 ml/min)",
     )
-    p.add_argument("--constant", choices=("E", "tau"), default="E", help="the constant fitted (default E)")
+    p.add_argument(
+        "--constant",
+        choices=CONSTANT_CHOICES,
+        default="E",
+        help="the constant fitted (default E): the membrane's E, its thickness tau, or a uniform in-plane "
+        "pre-tension prestress (N/m; stated 0, the fit starts at the N0 comparable to the stretching's tension "
+        "at the target's pressure and stays > 0)",
+    )
     p.add_argument(
         "--knots",
         nargs="+",
