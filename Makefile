@@ -217,16 +217,18 @@ experiments: setup
 
 # the constant fitted on rungs one correction apart: lubrication, + 3D flow, + inertia, + finite
 # strain, + compliant walls, the top rung (docs/experiments.md, "Which physics moves the constant")
-CAL_RUNGS ?= lubrication/fvk/rigid stokes/fvk/rigid navier-stokes/fvk/rigid stokes/neo-hookean/rigid \
-             stokes/fvk/compliant navier-stokes/neo-hookean/compliant
+CAL = compare-experiments --level 0 --calibrate-only --resume --no-progress
+CAL_FILES = lubrication_fvk_rigid stokes_fvk_rigid navier-stokes_fvk_rigid stokes_neo-hookean_rigid \
+            stokes_fvk_compliant navier-stokes_neo-hookean_compliant
 calibrations: setup
 	@mkdir -p $(RESULTS)
-	@set -e; for r in $(CAL_RUNGS); do \
-	  set -- $$(echo $$r | tr / ' '); \
-	  $(FSI) compare-experiments --fidelity $$1 --membrane $$2 --walls $$3 --level 0 --calibrate-only \
-	    -o $(RESULTS)/calibration_$$1_$$2_$$3.h5 --resume --no-progress; \
-	done
-	$(PY) scripts/calibrations.py $(addprefix $(RESULTS)/calibration_,$(addsuffix .h5,$(subst /,_,$(CAL_RUNGS)))) --table $(RESULTS)/calibrations.md
+	$(FSI) $(CAL) --fidelity lubrication --membrane fvk --walls rigid -o $(RESULTS)/calibration_lubrication_fvk_rigid.h5
+	$(FSI) $(CAL) --fidelity stokes --membrane fvk --walls rigid -o $(RESULTS)/calibration_stokes_fvk_rigid.h5
+	$(FSI) $(CAL) --fidelity navier-stokes --membrane fvk --walls rigid -o $(RESULTS)/calibration_navier-stokes_fvk_rigid.h5
+	$(FSI) $(CAL) --fidelity stokes --membrane neo-hookean --walls rigid -o $(RESULTS)/calibration_stokes_neo-hookean_rigid.h5
+	$(FSI) $(CAL) --fidelity stokes --membrane fvk --walls compliant -o $(RESULTS)/calibration_stokes_fvk_compliant.h5
+	$(FSI) $(CAL) --fidelity navier-stokes --membrane neo-hookean --walls compliant -o $(RESULTS)/calibration_navier-stokes_neo-hookean_compliant.h5
+	$(PY) scripts/calibrations.py $(patsubst %,$(RESULTS)/calibration_%.h5,$(CAL_FILES)) --table $(RESULTS)/calibrations.md
 
 extremes: setup
 	@mkdir -p $(RESULTS)

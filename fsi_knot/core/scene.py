@@ -13,7 +13,7 @@ A scene file (all sections optional; defaults are the paper's conforming device)
     [channel.lower]           # ... and per-channel overrides
     shape = "rectangular"
 
-    [membrane]                # thickness, E, nu, edges = "immovable" | "sliding"
+    [membrane]                # thickness, E, nu, edges = "immovable" | "sliding", model, prestress (N/m)
     [fluid]                   # viscosity, density
     [tube]                    # radius, length (connector tube at each channel end)
     [walls]                   # model = "rigid" | "compliant", E, nu (default: the membrane's),

@@ -440,7 +440,7 @@ def _value_text(v) -> str:
 
 
 def _constant_unit(name: str) -> str:
-    return "MPa" if name == "E" else ("um" if name == "tau" else "1")
+    return {"E": "MPa", "tau": "um", "prestress": "N/m"}.get(name, "1")
 
 
 def _experiments_attrs(i, a) -> str:

@@ -404,6 +404,14 @@ def test_calibrate_writes_only_where_told(tmp_path, capsys):
     one_line_error(capsys, [*argv, "--store", "-o", other], "calibrate", "not allowed with argument")
 
 
+def make_variable(text: str, name: str) -> str:
+    """The value of the Makefile variable ``name`` (a one-line ``NAME = value``)."""
+    import re
+
+    (value,) = re.findall(rf"^{name} \??= (.*)$", text, flags=re.M)
+    return value
+
+
 def test_makefile_command_lines_parse():
     """Every `fsi-knot` line of the Makefile parses with today's options (`make study` and `make
     calibrate` store the calibration with --store)."""
@@ -416,6 +424,7 @@ def test_makefile_command_lines_parse():
     parser = build_parser()
     for line in lines:
         line = line.replace("$(STUDY_FLAGS)", "--force")
+        line = line.replace("$(CAL)", make_variable(text, "CAL"))
         line = re.sub(r"\$\((\w+)\)", lambda m: {"RESULTS": "results"}.get(m.group(1), "x"), line)
         args = parser.parse_args(shlex.split(line))
         if args.command == "calibrate":
