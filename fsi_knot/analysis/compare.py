@@ -802,20 +802,38 @@ def calibrate(
     bounds: tuple[float, float] | None = None,
     rtol: float = 1e-3,
     max_evaluations: int = 10,
+    slope_guess: float = 1.0,
+    retreats: int = 2,
 ) -> tuple[float, list[tuple[float, float]], float]:
     """x with f(x) = target (same sign) for an f monotone near the root, by secant steps in
-    (log x, log|f|) from ``x0`` (``y0`` = f(x0) if known) and ``x1`` (default ``x0 / 2``), kept
-    inside ``bounds`` (default [x0/100, 100 x0]); once the root is bracketed, regula falsi
-    (Illinois) keeps it bracketed. Stops when ``|f/target - 1| <= rtol``. Returns (x, the
-    evaluations [(x, f(x))], the last secant slope d ln|f| / d ln x); `SolverError` if no root is
-    found within ``max_evaluations`` (the message lists the evaluations)."""
+    (log x, log|f|) from ``x0`` (``y0`` = f(x0) if known) and ``x1``, kept inside ``bounds``
+    (default [x0/100, 100 x0]); once the root is bracketed, regula falsi (Illinois) keeps it
+    bracketed. Stops when ``|f/target - 1| <= rtol``. Returns (x, the evaluations [(x, f(x))], the
+    last secant slope d ln|f| / d ln x); `SolverError` if no root is found within
+    ``max_evaluations`` (the message lists the evaluations).
+
+    ``x1`` (default): the step to the root if ``d ln|f| / d ln x`` were ``slope_guess``, at least
+    1 % and at most a factor 2 (a stated constant that nearly meets the target is probed next to
+    it, not at half of it: the neo-Hookean rectifier at the stated E is 0.3 % from its target, and
+    its sweep at E/2 did not converge). ``retreats``: an evaluation that fails (`SolverError`, a
+    point that did not converge) is tried again half-way (in log x) back to the last x that
+    succeeded, at most this many times."""
     if target == 0:
         raise InputError("calibration target 0: the secant works on log |f|")
     lo, hi = bounds or (x0 / 100.0, x0 * 100.0)
     evals: list[tuple[float, float]] = []
 
     def g(x):
-        y = float(f(x))
+        for attempt in range(retreats + 1):
+            try:
+                y = float(f(x))
+                break
+            except SolverError as exc:
+                if not evals or attempt == retreats:
+                    raise
+                x_back = math.sqrt(x * evals[-1][0])
+                log.warning("calibration: f(%.6g) failed (%s); trying %.6g, half-way back", x, exc, x_back)
+                x = x_back
         evals.append((x, y))
         log.info("calibration: f(%.6g) = %.6g (target %.6g)", x, y, target)
         if not math.isfinite(y) or y == 0 or np.sign(y) != np.sign(target):
@@ -825,8 +843,11 @@ def calibrate(
     a, ga = math.log(x0), (g(x0) if y0 is None else _pre(evals, x0, y0, target))
     if abs(ga) <= math.log1p(rtol):
         return x0, evals, math.nan
-    b = math.log(x1 if x1 is not None else x0 / 2.0)
-    gb = g(math.exp(b))
+    if x1 is None:
+        step = min(max(abs(ga / slope_guess), 0.01), math.log(2.0))
+        x1 = x0 * math.exp(-math.copysign(step, ga * slope_guess))
+    gb = g(x1)
+    b = math.log(evals[-1][0])  # where f was evaluated (a retreat moves it)
     side = 0  # Illinois: which end was kept last
     bracket = ga * gb < 0
     while True:
@@ -844,6 +865,7 @@ def calibrate(
         if c in (a, b):
             raise SolverError(f"calibration: the root lies outside [{lo:.4g}, {hi:.4g}]: evaluations {evals}")
         gc = g(math.exp(c))
+        c = math.log(evals[-1][0])
         if bracket:
             if gc * gb < 0:
                 a, ga, side = b, gb, 0

@@ -41,6 +41,34 @@ def test_secant_from_the_stated_value_finds_the_root_of_a_power_law(power, targe
     assert len(evals) <= 3 and slope == pytest.approx(power, rel=1e-9)
 
 
+def test_secant_probes_next_to_a_stated_value_that_nearly_meets_the_target():
+    """f(x0) 0.3 % off the target: the second evaluation is 1 % from x0 (the least step), not at
+    x0/2, and the root is found at the third."""
+    f = lambda x: -6.8 * (x / 1.2) ** 0.64 * 1.003
+    x, evals, _ = calibrate(f, -6.8, 1.2, rtol=1e-6)
+    assert evals[1][0] == pytest.approx(1.2 * math.exp(-0.01), rel=1e-12)
+    assert f(x) == pytest.approx(-6.8, rel=1e-6) and len(evals) <= 4
+
+
+def test_secant_retreats_from_an_evaluation_that_fails():
+    """f fails (a point that did not converge) below x = 1.2; its root is at 1.25. The first step
+    (slope guess 1 against the true 2, capped at a factor 2) lands at 1.0, fails, and is taken
+    again half-way back in log x (1.414); the secant then finds the root. Without retreats the
+    failure is the calibration's."""
+
+    def f(x):
+        if x < 1.2:
+            raise SolverError(f"a point did not converge at {x}")
+        return 3.0 * x**2
+
+    target = 3.0 * 1.25**2
+    x, evals, slope = calibrate(f, target, 2.0, rtol=1e-9)
+    assert x == pytest.approx(1.25, rel=1e-9) and slope == pytest.approx(2.0, rel=1e-6)
+    assert evals[1][0] == pytest.approx(math.sqrt(2.0), rel=1e-12) and min(e[0] for e in evals) >= 1.2
+    with pytest.raises(SolverError, match="did not converge"):
+        calibrate(f, target, 2.0, retreats=0)
+
+
 def test_secant_keeps_a_bracket_on_a_saturating_law():
     f = lambda x: -(1 + 10 * (1 - math.exp(-x / 3)))
     x, evals, _ = calibrate(f, -8.0, 20.0, rtol=1e-10, max_evaluations=40)
