@@ -49,6 +49,9 @@ class CouplingOptions:
     omega : constant relaxation factor, and the first factor of Aitken / IQN-ILS.
     reuse : IQN-ILS: number of previous pressure points whose history is kept.
     filter_eps : IQN-ILS QR filter: drop columns with |R_ii| < filter_eps * |R|_max.
+    filter_kind : what ``filter_eps`` is relative to: ``"max"`` the largest |R_ii| (QR1), or
+        ``"column"`` the column's own norm (QR2, Haelterman et al. 2016: a test of linear
+        dependence that keeps the small columns of the last iterations).
     max_columns : IQN-ILS: cap on stored columns (oldest dropped first).
     stall_window : stop early (not converged, "stagnated") when the best residual of the last
         ``stall_window`` iterations is no better than 0.8 x the best before them; 0 disables.
@@ -76,6 +79,7 @@ class CouplingOptions:
     omega: float = _NUMERICS.omega
     reuse: int = _NUMERICS.reuse
     filter_eps: float = 1e-10
+    filter_kind: str = "max"
     max_columns: int = 40
     stall_window: int = 15
     floor: float = 1e-3
@@ -91,6 +95,8 @@ class CouplingOptions:
             ("reuse", "reuse"),
         ):
             check_value(f"numerics.{key}", getattr(self, name), _meta(key))
+        if self.filter_kind not in ("max", "column"):
+            raise InputError(f"coupling filter_kind = {self.filter_kind!r}: must be 'max' or 'column'")
         if not (isinstance(self.retreats, int) and self.retreats >= 0):
             raise InputError(f"coupling retreats = {self.retreats!r}: must be an integer >= 0")
 
@@ -163,7 +169,8 @@ class IQNILS(Accelerator):
         while V.shape[1]:
             Q, R = np.linalg.qr(V, mode="reduced")
             d = np.abs(np.diag(R))
-            bad = np.nonzero(d < self.opt.filter_eps * max(d.max(), 1e-300))[0]
+            ref = np.linalg.norm(V, axis=0) if self.opt.filter_kind == "column" else max(d.max(), 1e-300)
+            bad = np.nonzero(d < self.opt.filter_eps * ref)[0]
             if not bad.size:
                 return (Q, R), W
             V, W = np.delete(V, bad[0], axis=1), np.delete(W, bad[0], axis=1)

@@ -133,6 +133,12 @@ class UnsteadyOptions:
     tol: float = 1e-6  # coupling tolerance of a step (relative change of the deflection)
     max_coupling: int = 30  # coupling iterations per step
     reuse: int = 10  # IQN-ILS: the steps whose secant columns are kept
+    # IQN-ILS QR filter of the step's least squares (`CouplingOptions.filter_eps`): columns reused
+    # from earlier steps that are nearly dependent made the first update of a step overshoot (the
+    # second residual above the first, iterates at which the network reversed a drop). Measured on
+    # the conforming 28 kPa combined point, steps 9-15 of the ramp (scripts/unsteady_point.py):
+    # 16-27 coupling iterations a step at 1e-10 (the steady rung's), 8-11 at 1e-3, Q the same to 2e-6
+    filter_eps: float = 1e-3
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
     network_inertia: bool = True  # the lumped network's tubes and straight segments carry inertia
     # the applied pressure goes from the start point's to dp over this time (s), smoothly: a jump
@@ -168,6 +174,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady t_max = {self.t_max:g} s: at least dt = {self.dt:g} s")
         if not self.dt_max >= self.dt:
             raise InputError(f"unsteady dt_max = {self.dt_max!r} s: at least dt = {self.dt:g} s")
+        if not 0 <= self.filter_eps < 1:
+            raise InputError(f"unsteady filter_eps = {self.filter_eps!r}: must be in [0, 1)")
         if not self.time_tol > 0:
             raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
         if self.hold < 3:
@@ -491,7 +499,13 @@ def integrate_unsteady(
     ufluid = UnsteadyFluid(junction.fluid, opt.time)
     ufluid.coupling_tol = opt.tol
     copt = CouplingOptions(
-        method="iqn-ils", tol=opt.tol, max_iterations=opt.max_coupling, reuse=opt.reuse, stall_window=0, retreats=1
+        method="iqn-ils",
+        tol=opt.tol,
+        max_iterations=opt.max_coupling,
+        reuse=opt.reuse,
+        filter_eps=opt.filter_eps,
+        stall_window=0,
+        retreats=1,
     )
     accelerator = make_accelerator(copt)
     steady_fluid = junction.fluid

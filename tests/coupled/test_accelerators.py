@@ -70,6 +70,40 @@ def test_history_reuse_across_points_reduces_iterations():
     assert sum(reuse[1:]) < 0.6 * sum(no_reuse[1:])
 
 
+def _stiff_steps(filter_eps, filter_kind, steps=25, n=60):
+    """Coupling iterations per step of a sequence of linear problems ``x = -M x + b_k`` (an
+    added-mass-like map: M SPD with eigenvalues from 1e-3 to 50, so plain iteration diverges),
+    each step's right-hand side moving a little, with the columns of 10 steps reused."""
+    rng = np.random.default_rng(1)
+    Qm, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    lam = np.geomspace(1e-3, 50, n)
+    M = (Qm * lam) @ Qm.T
+    opt = CouplingOptions(
+        method="iqn-ils", tol=1e-6, max_iterations=60, reuse=10, filter_eps=filter_eps, filter_kind=filter_kind
+    )
+    acc, x, its = make_accelerator(opt), np.zeros(n), []
+    for k in range(steps):
+        b = np.sin(0.05 * k + 0.1 * np.arange(n)) * (1 + lam) + 1.0
+        r = solve_fixed_point(lambda z, b=b: (-M @ z + b, 0.0, None), x, acc, opt)
+        its.append(r.iterations if r.converged else 10**3)
+        x = r.x
+    return its
+
+
+def test_the_column_filter_keeps_the_small_columns_a_step_needs_to_converge():
+    """A filter relative to the largest |R_ii| (QR1) at 1e-3 drops the small columns of a step's
+    last iterations: the steps of a stiff sequence take 30-46 iterations each; relative to each
+    column's own norm (QR2) at 1e-3 they take 2-13 once the history holds the map, as without a
+    filter."""
+    none = _stiff_steps(1e-10, "max")
+    qr1 = _stiff_steps(1e-3, "max")
+    qr2 = _stiff_steps(1e-3, "column")
+    assert max(none) < 60 and max(qr2) < 60 and sum(qr2[5:]) <= 1.5 * sum(none[5:])
+    assert sum(qr1[5:]) >= 5 * sum(qr2[5:])
+    with pytest.raises(InputError, match="filter_kind"):
+        CouplingOptions(filter_kind="qr3")
+
+
 def test_nonlinear_membrane_like_problem_with_bounds():
     """zeta = c q^(1/3) with q falling as the gap closes; bounded by the wall (1 - eps) h."""
     h, eps = 1.0, 1e-2
