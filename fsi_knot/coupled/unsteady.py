@@ -133,11 +133,13 @@ class UnsteadyOptions:
     tol: float = 1e-6  # coupling tolerance of a step (relative change of the deflection)
     max_coupling: int = 30  # coupling iterations per step
     reuse: int = 10  # IQN-ILS: the steps whose secant columns are kept
-    # IQN-ILS QR filter of the step's least squares (`CouplingOptions.filter_eps`): columns reused
-    # from earlier steps that are nearly dependent made the first update of a step overshoot (the
-    # second residual above the first, iterates at which the network reversed a drop). Measured on
-    # the conforming 28 kPa combined point, steps 9-15 of the ramp (scripts/unsteady_point.py):
-    # 16-27 coupling iterations a step at 1e-10 (the steady rung's), 8-11 at 1e-3, Q the same to 2e-6
+    # IQN-ILS QR filter of the step's least squares (`CouplingOptions.filter_eps`, relative to each
+    # column's norm: `filter_kind` "column", QR2): columns reused from earlier steps that are nearly
+    # dependent made the first update of a step overshoot. Measured on the conforming 28 kPa
+    # combined point, steps 9-15 of the ramp (scripts/unsteady_point.py): 16-27 coupling
+    # iterations a step without a filter (1e-10, the steady rung's), 8-12 with either filter at
+    # 1e-3, Q the same to 2e-6. The filter relative to the largest column (QR1) drops the small
+    # columns of a step's last iterations, which a stiff sequence needs (test_accelerators)
     filter_eps: float = 1e-3
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
     network_inertia: bool = True  # the lumped network's tubes and straight segments carry inertia
@@ -356,7 +358,7 @@ class UnsteadyFluid:
             for attempt in range(2):
                 saved = {side: uc.state() for side, uc in self.channels.items()}
                 drops0 = {side: math.copysign(max(abs(self._drop[side]), 1e-3), dp) for side in SIDES}
-                laws = {side: self.channels[side].stage_step(drops0[side]) for side in SIDES}
+                laws = {side: self._stage(side, drops0[side], saved[side]) for side in SIDES}
                 r_start = {side: self.channels[side].staged_residual for side in SIDES}
                 R = {side: 1.0 / laws[side][1] for side in SIDES}
                 c = {side: drops0[side] - laws[side][0] * R[side] for side in SIDES}
@@ -377,6 +379,24 @@ class UnsteadyFluid:
             if all(self.channels[s].step_converged(f.residual) or f.residual <= self.forcing for s, f in flows.items()):
                 break
         return net, flows
+
+    def _stage(self, side: str, drop0: float, saved) -> tuple[float, float]:
+        """The channel's staged step (`UnsteadyChannel.stage_step`): ``(Q0, S)``. A staged law
+        whose flow does not grow with the drop (S <= 0, which no time step of a viscous channel
+        has: the network would pick absurd drops from it, measured up to 4.9 MPa on the conforming
+        28 kPa point) comes from a chord Jacobian of another geometry: the channel is staged again
+        from its state with a fresh one, and if S is still not positive the evaluation fails."""
+        uc = self.channels[side]
+        Q0, S = uc.stage_step(drop0)
+        if S > 0 and math.isfinite(S):
+            return Q0, S
+        log.info("unsteady %s channel: staged dQ/d(drop) = %.3g; staging again with a fresh Jacobian", side, S)
+        uc.restore(saved)
+        uc.renew_jacobian()
+        Q0, S = uc.stage_step(drop0)
+        if not (S > 0 and math.isfinite(S)):
+            raise FluidSolverError(f"the {side} channel's flow does not grow with its drop (dQ/d(drop) = {S:.3g})")
+        return Q0, S
 
     def consistent(self, net: PortPressures, flows: dict, tol: float) -> bool:
         return all(
@@ -504,6 +524,7 @@ def integrate_unsteady(
         max_iterations=opt.max_coupling,
         reuse=opt.reuse,
         filter_eps=opt.filter_eps,
+        filter_kind="column",
         stall_window=0,
         retreats=1,
     )

@@ -285,6 +285,10 @@ class UnsteadyChannel(NSChannel):
             raise RuntimeError(f"{name}: no step in progress (begin_step first)")
 
     # ---- the chord iteration ------------------------------------------------------------------------
+    def renew_jacobian(self) -> None:
+        """The next iteration assembles and factorises the Jacobian at its state (no chord)."""
+        self._jacobian_key = None
+
     def _chord(self) -> bool:
         """Whether the next iteration may reuse the last Jacobian (chord mode, factors of the
         current BDF coefficients and flow direction held)."""

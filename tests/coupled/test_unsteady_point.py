@@ -222,6 +222,10 @@ def test_unsteady_options_are_checked():
         us.UnsteadyOptions(hold=1)
     with pytest.raises(Exception, match="t_max"):
         us.UnsteadyOptions(t_max=1e-5, dt=1e-4)
+    with pytest.raises(Exception, match="filter_eps"):
+        us.UnsteadyOptions(filter_eps=1.0)
+    with pytest.raises(Exception, match="quiet_window"):
+        us.UnsteadyOptions(quiet_window=0.0)
 
 
 def fake_junction(fluid: str, converged: bool):
@@ -337,3 +341,42 @@ def test_the_unsteady_fluid_is_built_on_channels_the_walls_have_moved():
         if uf is not None:
             uf.close()
         j.close()
+
+
+class _StubChannel:
+    """A channel whose staged laws are given in turn: (Q0, S) per stage_step call."""
+
+    def __init__(self, *laws):
+        self.laws, self.calls = list(laws), []
+
+    def stage_step(self, drop0):
+        self.calls.append(("stage", drop0))
+        return self.laws.pop(0)
+
+    def restore(self, saved):
+        self.calls.append(("restore", saved))
+
+    def renew_jacobian(self):
+        self.calls.append(("renew",))
+
+
+@pytest.mark.parametrize("second", [(2.0, 3e-12), (2.0, -1e-12)])
+def test_a_staged_law_whose_flow_falls_with_the_drop_is_staged_again_with_a_fresh_jacobian(second):
+    """S = dQ/d(drop) <= 0 (no time step of a viscous channel has it; a chord Jacobian of another
+    geometry can give it, and the network then picked drops of megapascals): the channel is put
+    back and staged again with a fresh Jacobian; a second non-positive S fails the evaluation.
+    A positive S is taken as it is."""
+    from fsi_knot.core.errors import FluidSolverError
+
+    ok = _StubChannel((1.0, 2e-12))
+    fake = types.SimpleNamespace(channels={"lower": ok})
+    assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == (1.0, 2e-12)
+    assert ok.calls == [("stage", 5e3)]
+    ch = _StubChannel((1.0, -4e-12), second)
+    fake = types.SimpleNamespace(channels={"lower": ch})
+    if second[1] > 0:
+        assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == second
+    else:
+        with pytest.raises(FluidSolverError, match="does not grow"):
+            us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved")
+    assert ch.calls == [("stage", 5e3), ("restore", "saved"), ("renew",), ("stage", 5e3)]
