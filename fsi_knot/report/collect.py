@@ -42,6 +42,8 @@ class RunView:
     provenance: dict
     has_fields: bool
     wall_time: float
+    membrane: str = ""  # the membrane law of the run (`reader.RunRecord.membrane`)
+    walls: str = ""  # its wall model
 
     @property
     def dp(self) -> np.ndarray:
@@ -120,6 +122,8 @@ def _run_view(g, rec: R.RunRecord) -> RunView:
         provenance=json_attr(g, "provenance", {}),
         has_fields=rec.has_fields,
         wall_time=rec.wall_time,
+        membrane=rec.membrane,
+        walls=rec.walls,
     )
 
 

@@ -59,7 +59,13 @@ STUDIES = {
     "walls": Study("walls.h5", "walls", "make walls"),
     "membrane_law": Study("membrane_law.h5", "membrane_law", "make membrane-law"),
     "inertia": Study("inertia.h5", "inertia", "make inertia"),
+    "top_rung_rungs": Study("top_rung_rungs.h5", "top_rung_rungs", "make study-top_rung_rungs"),
+    "top_rung": Study("top_rung.h5", "top_rung", "make study-top_rung"),
+    "top_rung_rect": Study("top_rung_rect.h5", "top_rung_rect", "make study-top_rung_rect"),
 }
+#: the studies of the top-rung section, and the order of its rows (fluid, membrane, walls)
+_TOP_RUNG = ("top_rung_rungs", "top_rung", "top_rung_rect")
+_TOP_ORDER = {"fvk": 0, "neo-hookean": 1, "rigid": 0, "compliant": 1}
 #: a paired study: its correction (`fsi_knot.analysis.refit.CORRECTIONS`), the variants without and
 #: with it as the tables name them, and the law's abscissa. The sections' anchors (``{#walls}``, ...)
 #: are what the model pages link to; ``mkdocs build --strict`` fails on a link to a missing one.
@@ -469,6 +475,55 @@ The model pages link here instead of quoting these numbers. Flow rates in ml/min
 in Q, levels the mesh levels of [Geometry and meshes](../models/geometry.md)."""
 
 
+def _top_rung_section(archive: Path, views: dict) -> str:
+    title = "## The top rung, together {#top-rung}"
+    intro = (
+        "The paper's `[12]` on the combined rung (`make study-top_rung`, `make study-top_rung_rect`: "
+        "Navier–Stokes, the neo-Hookean membrane, compliant walls with the block round the window, level 0) "
+        "beside the Stokes rungs with one structural correction at a time (`make study-top_rung_rungs`). "
+        "Q in ml/min; *mean*: an unsteady point's time mean ([Unsteady](../models/unsteady.md)); *failed*: a "
+        "point that did not converge; –: not solved (a study not finished; its file resumes it, "
+        "archive/README.md)."
+    )
+    present = [k for k in _TOP_RUNG if views.get(k) is not None]
+    if not present:
+        return f"{title}\n\n{intro}\n\n" + "\n\n".join(_missing(k, archive) for k in _TOP_RUNG)
+    parts = [title, intro]
+    parts += [_missing(k, archive) for k in _TOP_RUNG if views.get(k) is None]
+    runs = [r for k in present for r in views[k].runs if r.fidelity != "reduced"]
+    for shape in _SHAPES:
+        mine = [r for r in runs if r.scene_id.startswith(f"paper_{shape}")]
+        if not mine:
+            continue
+        mine.sort(
+            key=lambda r: (
+                _FIDELITY_ORDER.get(r.fidelity, 9),
+                _TOP_ORDER.get(r.membrane, 9),
+                _TOP_ORDER.get(r.walls, 9),
+            )
+        )
+        dps = sorted({float(d) for r in mine for d in r.dp})
+        body = []
+        for r in mine:
+            cells = []
+            for dp in dps:
+                at = np.flatnonzero(r.dp == dp)
+                k = int(at[0]) if at.size else None
+                if k is None:
+                    cells.append("–")
+                elif not r.converged[k]:
+                    cells.append("failed")
+                else:
+                    mean = r.unsteady is not None and bool(r.unsteady[k])
+                    cells.append(flow(r.Q[k]) + (" mean" if mean else ""))
+            body.append([f"{r.fidelity}/{r.membrane}/{r.walls} L{r.level}"] + cells)
+        parts.append(f"**{shape}**\n\n" + table(["rung"] + [f"{kpa(d)} kPa" for d in dps], body))
+    notes = _notes([views[k] for k in present])
+    if notes:
+        parts.append("Points that failed, or converged with a note:\n\n" + notes)
+    return "\n\n".join(parts)
+
+
 #: the archived calibrations (`make calibrations`): one comparison file per rung
 CALIBRATIONS = "calibration_*.h5"
 
@@ -568,6 +623,7 @@ def measured_page(archive: str | Path) -> str:
         _laws_section(archive, views),
         _probe_section(archive, views),
         _factors_section(archive, views),
+        _top_rung_section(archive, views),
         _calibrations_section(archive),
     ]
     return "\n\n".join(sections).rstrip() + "\n"

@@ -260,3 +260,25 @@ def test_the_correction_between_two_archived_rungs_is_their_ratio(page):
 def test_no_calibration_archived_is_a_stated_line(tmp_path):
     text = measured_page(tmp_path)
     assert "no `" in section(text, "calibrations") and "make calibrations" in section(text, "calibrations")
+
+
+# ---- the top rung (archive/top_rung*.h5) ---------------------------------------------------------
+def test_a_top_rung_cell_is_the_files(page):
+    _need("top_rung_rungs.h5", "top_rung.h5")
+    rows = tables(section(page, "top-rung"))["**conforming**"]
+    for rung, path, run in (
+        (
+            "stokes/neo-hookean/rigid L0",
+            "top_rung_rungs.h5",
+            "paper_conforming__membrane.model=neo-hookean__walls.model=rigid/k12/stokes_L0",
+        ),
+        ("navier-stokes/neo-hookean/compliant L0", "top_rung.h5", "paper_conforming/k12/navier-stokes_L0"),
+    ):
+        row = row_at(rows, "rung", rung)
+        with h5py.File(ARCHIVE / path, "r") as f:
+            g = f[f"runs/{run}"]
+            n = int(g.attrs["n_done"])
+            dp, Q, ok = g["dp"][:n], g["Q"][:n], g["converged"][:n]
+        for d, q, c in zip(dp, Q, ok):
+            cell = row[f"{d / 1e3:.4g} kPa"]
+            assert cell == "failed" if not c else close(cell.replace(" mean", ""), q * ML_MIN)
