@@ -45,7 +45,7 @@ the coupled junction in time at the applied pressure ``dp``:
   rung, tried from the transient's state when Q relaxes onto a value (`approaching`), converged;
   *relaxed*: the relaxation's predicted remaining change is at most `relax_tol` (``unsteady``
   False, Q its extrapolated limit, `relaxed_limit`); *quiet*: over the last `quiet_window` Q
-  stays within a band of `mean_tol` of its mean with no drift (`quiet_band`; ``unsteady`` True, Q
+  fluctuates within a band of `quiet_floor` to `mean_tol` of its mean with no drift (`quiet_band`; ``unsteady`` True, Q
   that window's mean, known to `mean_tol` whatever the flow does inside the band); *stationary*: the
   time means of Q over the last two windows differ by at most `mean_tol` (relative) and a window
   holds at least `periods` periods of the dominant frequency (``unsteady`` True, Q the last
@@ -109,6 +109,10 @@ class UnsteadyOptions:
     # without two full windows (the conforming 28 kPa combined point stayed within 1.5e-3 from
     # 3 ms on, and "stationary" needs 30 ms, 35 min at its 70 s per ms)
     quiet_window: float = 8e-3
+    # ... and the band is at least quiet_floor: a flow whose Q moves by less (the coupling's noise
+    # on a relaxation: 5e-5 on the conforming 2 kPa point) is steady, and left to the settled and
+    # relaxed tests, which give its steady value
+    quiet_floor: float = 1e-4
     settle_tol: float = 1e-8  # settled: Q of the last settle_steps steps within this of the last
     settle_steps: int = 10
     # approach to a steady state: when Q relaxes monotonically (three consecutive `probe_window`
@@ -164,6 +168,7 @@ class UnsteadyOptions:
             "periods",
             "mean_tol",
             "quiet_window",
+            "quiet_floor",
             "settle_tol",
             "tol",
             "probe_window",
@@ -883,8 +888,9 @@ def _place(junction, x: np.ndarray) -> None:
 def quiet_band(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
     """The band of Q over the last `UnsteadyOptions.quiet_window`, ``(max - min) / |mean|``, when
     that window lies after the pressure stopped changing (``t_since``: the time since, s), holds at
-    least ten steps and shows no drift (its halves' means differ by at most ``mean_tol / 4`` of
-    the mean); None otherwise."""
+    least ten steps, fluctuates (Q does not move in one sense throughout: a relaxation is left to
+    the settled and relaxed tests, which give its steady value) and shows no drift (its halves'
+    means differ by at most ``mean_tol / 4`` of the mean); None otherwise."""
     w = opt.quiet_window
     if len(t) == 0 or t_since < w:
         return None
@@ -893,6 +899,9 @@ def quiet_band(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
     inside = Q[t > t_end - w + 1e-15]
     if inside.size < 10:
         return None
+    steps = np.diff(inside)
+    if np.all(steps >= 0) or np.all(steps <= 0):
+        return None  # a monotone relaxation is not a fluctuation: settled and relaxed take it
     m, _ = time_mean(t, Q, t_end - w, t_end)
     a, _ = time_mean(t, Q, t_end - w, t_end - w / 2)
     b, _ = time_mean(t, Q, t_end - w / 2, t_end)
@@ -914,7 +923,7 @@ def _stop(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
     if approaching(t, Q, t_end - opt.ramp, opt, tol=opt.relax_tol):
         return "relaxed"
     band = quiet_band(t, Q, t_end - opt.ramp, opt)
-    if band is not None and band <= opt.mean_tol:
+    if band is not None and opt.quiet_floor <= band <= opt.mean_tol:
         return "quiet"
     if t_end < 2 * opt.window:
         return ""

@@ -80,7 +80,9 @@ def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_win
     of 1e-4 (band about 1.6e-3) stops as quiet as soon as 8 ms after the ramp lie in the band
     (at 10 ms), with Q its window mean (1 to 1e-4); the same wobble at ±1.5e-3 (band 3e-3) is
     not quiet, and stops as stationary at 30 ms; a drift of 0.6e-3 per 4 ms inside the band
-    (halves' means 0.6e-3 apart, above mean_tol/4) never stops as quiet."""
+    (halves' means 0.6e-3 apart, above mean_tol/4) never stops as quiet, nor does a slow
+    monotone relaxation inside it, nor a wobble below quiet_floor (the coupling's noise: the 2 kPa
+    point of the slow test below stopped as quiet without these, instead of settling)."""
     opt = us.UnsteadyOptions()
     t = np.arange(1, 601) * 1e-4
     rng = np.random.default_rng(5)
@@ -97,6 +99,10 @@ def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_win
     assert status == "stationary" and when == pytest.approx(2 * opt.window, abs=2e-4)
     Qd = 1.0 + 0.15 * t + 0.2e-3 * wobble  # 0.6e-3 per 4 ms: band 1.6e-3 over 8 ms
     assert all(us._stop(run_of(t[:k], Qd[:k]), opt) != "quiet" for k in range(1, t.size + 1))
+    slow = 1.0 + 0.025 * t  # a slow monotone approach, 1e-4 per 4 ms, inside the band: no fluctuation
+    assert all(us._stop(run_of(t[:k], slow[:k]), opt) != "quiet" for k in range(1, t.size + 1))
+    faint = 1.0 + 2e-5 * wobble  # a flow steady to the coupling's noise (band 4e-5 < quiet_floor)
+    assert all(us._stop(run_of(t[:k], faint[:k]), opt) != "quiet" for k in range(1, t.size + 1))
 
 
 def first_probe(t, Q, opt, t_since0=0.0) -> float:
@@ -226,6 +232,8 @@ def test_unsteady_options_are_checked():
         us.UnsteadyOptions(filter_eps=1.0)
     with pytest.raises(Exception, match="quiet_window"):
         us.UnsteadyOptions(quiet_window=0.0)
+    with pytest.raises(Exception, match="quiet_floor"):
+        us.UnsteadyOptions(quiet_floor=0.0)
 
 
 def fake_junction(fluid: str, converged: bool):
