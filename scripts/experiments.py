@@ -17,6 +17,8 @@ import math
 import sys
 from pathlib import Path
 
+from fsi_knot.analysis.compare import CONSTANTS
+from fsi_knot.core.units import convert
 from fsi_knot.results.comparison import joined_table, read_comparison
 from fsi_knot.viz.experiments import plot_comparison
 
@@ -59,7 +61,8 @@ def fitted_text(comp) -> str:
         return "no calibration stored"
     if not cal.get("converged"):
         return f"calibration failed: {cal.get('message', '')}"
-    unit, scale = ("MPa", 1e-6) if cal.get("constant") == "E" else ("um", 1e6)
+    unit = CONSTANTS[cal.get("constant", "E")][1]
+    scale = convert(1.0, unit)
     return (
         f"{cal.get('constant')} fitted to {cal.get('target')} "
         f"(measured {cal.get('measured')} ± {cal.get('precision')}): "

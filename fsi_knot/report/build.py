@@ -13,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..analysis.compare import CONSTANTS
 from ..core import __version__
 from ..core.errors import InputError
 from ..results import reader as R
@@ -440,7 +441,7 @@ def _value_text(v) -> str:
 
 
 def _constant_unit(name: str) -> str:
-    return {"E": "MPa", "tau": "um", "prestress": "N/m"}.get(name, "1")
+    return CONSTANTS[name][1] if name in CONSTANTS else "1"
 
 
 def _experiments_attrs(i, a) -> str:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..analysis import fidelity as F
 from ..analysis import validity as V
-from ..analysis.compare import WINDOW_WALLS_POINTS
+from ..analysis.compare import CONSTANTS, WINDOW_WALLS_POINTS
 from ..analysis.constants import effects, read_fitted
 from ..analysis.refit import (
     CONFIDENCE,
@@ -541,24 +541,14 @@ def read_calibrations(archive: Path) -> list:
 
 
 def _scaled(constant: str, v: float) -> str:
-    return num(v * (1e-6 if constant == "E" else 1e6), 4)
+    """A fitted constant (SI) in its unit for people (`fsi_knot.analysis.compare.CONSTANTS`)."""
+    return num(convert(v, CONSTANTS[constant][1]) if math.isfinite(v) else v, 4)
 
 
-def _calibrations_section(archive: Path) -> str:
-    head = (
-        "## The constant fitted on each rung {#calibrations}\n\n"
-        "E fitted to one printed measurement on rungs one correction apart "
-        "(`make calibrations`: `fsi-knot compare-experiments --calibrate-only`, "
-        "[Which physics moves the constant](../experiments.md#which-physics-moves-the-constant)). "
-        "E and its uncertainties in MPa (tau in um); the target "
-        "predicted with the stated constant, in the target's printed unit."
-    )
-    fitted = read_calibrations(archive)
-    if not fitted:
-        return head + (
-            f"\n\n*Not generated: no `{archive.name}/{CALIBRATIONS}` is there (`make calibrations` makes them, "
-            "archive/README.md says how a file is archived).*"
-        )
+def calibration_tables(fitted) -> str:
+    """The fitted constants (``[(file name, Fitted), ...]``) and, below, which correction moves
+    them (`fsi_knot.analysis.constants.effects`), as markdown; `make calibrations` prints the same
+    (``scripts/calibrations.py``)."""
     rows = []
     for name, f in fitted:
         rows.append(
@@ -566,6 +556,7 @@ def _calibrations_section(archive: Path) -> str:
                 f.name,
                 f"`{name}`",
                 f.constant,
+                CONSTANTS[f.constant][1],
                 _scaled(f.constant, f.value) if f.converged else f"failed: {f.message}",
                 _scaled(f.constant, f.sigma),
                 _scaled(f.constant, f.sigma_numerical),
@@ -573,23 +564,8 @@ def _calibrations_section(archive: Path) -> str:
                 f"{num(f.stated_prediction)} (measured {num(f.measured)}, {f.target})",
             ]
         )
-    text = (
-        head
-        + "\n\n**Fitted**\n\n"
-        + table(
-            [
-                "rung",
-                "file",
-                "constant",
-                "fitted",
-                "± printed precision",
-                "± numerical",
-                "stated",
-                "target at the stated value",
-            ],
-            rows,
-        )
-    )
+    head = ["rung", "file", "constant", "unit", "fitted", "± printed precision", "± numerical", "stated"]
+    text = "**Fitted**\n\n" + table(head + ["target at the stated value"], rows)
     eff = effects([f for _, f in fitted])
     if eff:
         erows = [
@@ -608,6 +584,24 @@ def _calibrations_section(archive: Path) -> str:
             erows,
         )
     return text
+
+
+def _calibrations_section(archive: Path) -> str:
+    head = (
+        "## The constant fitted on each rung {#calibrations}\n\n"
+        "E fitted to one printed measurement on rungs one correction apart "
+        "(`make calibrations`: `fsi-knot compare-experiments --calibrate-only`, "
+        "[Which physics moves the constant](../experiments.md#which-physics-moves-the-constant)). "
+        "Each constant and its uncertainties in its unit; the target "
+        "predicted with the stated constant, in the target's printed unit."
+    )
+    fitted = read_calibrations(archive)
+    if not fitted:
+        return head + (
+            f"\n\n*Not generated: no `{archive.name}/{CALIBRATIONS}` is there (`make calibrations` makes them, "
+            "archive/README.md says how a file is archived).*"
+        )
+    return head + "\n\n" + calibration_tables(fitted)
 
 
 def measured_page(archive: str | Path) -> str:

@@ -282,3 +282,21 @@ def test_a_top_rung_cell_is_the_files(page):
         for d, q, c in zip(dp, Q, ok):
             cell = row[f"{d / 1e3:.4g} kPa"]
             assert cell == "failed" if not c else close(cell.replace(" mean", ""), q * ML_MIN)
+
+
+def test_each_fitted_constant_is_shown_in_its_own_unit():
+    """A pre-stress is shown in N/m, E in MPa (the units of `compare.CONSTANTS`; a pre-stress was
+    shown times 1e6, as if it were a thickness in um)."""
+    from fsi_knot.analysis.constants import Fitted
+    from fsi_knot.report.measured import calibration_tables
+
+    rung = {"fluid": "lubrication", "membrane": "fvk", "walls": "rigid", "level": 0, "name": "lub L0"}
+    common = dict(rung=rung, target="t", measured=-6.8, stated_prediction=-9.6, evaluations=3, converged=True)
+    fits = [
+        ("a.h5", Fitted(constant="prestress", stated=0.0, value=3.0, sigma=0.1, sigma_numerical=1.0, **common)),
+        ("b.h5", Fitted(constant="E", stated=1.2e6, value=0.8e6, sigma=1e4, sigma_numerical=1e5, **common)),
+    ]
+    rows = tables(calibration_tables(fits))["**Fitted**"]
+    pre, e = row_at(rows, "file", "`a.h5`"), row_at(rows, "file", "`b.h5`")
+    assert (pre["unit"], pre["fitted"], pre["± printed precision"]) == ("N/m", "3", "0.1")
+    assert (e["unit"], e["fitted"], e["stated"]) == ("MPa", "0.8", "1.2")
