@@ -80,6 +80,13 @@ class Fluid(Protocol):
         """Whether the next responses may use the fluid's costly fallbacks (``full``) or should
         fail fast, so that the junction's pressure sub-steps take over (a linear fluid has none)."""
 
+    def flow_state(self):
+        """The state a later response on the same geometry may start from (`set_flow_state`), or
+        None (a linear fluid's response does not depend on it)."""
+
+    def set_flow_state(self, state) -> None:
+        """Put back a state taken by `flow_state`."""
+
     def load(self, net: PortPressures):
         """Transmural load q = p_upper - p_lower (Pa) on the window for the network's port pressures."""
 
@@ -123,6 +130,13 @@ class _Linear:
         pass
 
     def persist(self, full: bool) -> None:
+        pass
+
+    def flow_state(self):
+        """None: a linear fluid's response does not depend on where its solve starts."""
+        return None
+
+    def set_flow_state(self, state) -> None:
         pass
 
     def load_with(self, net: PortPressures, fields: dict):
@@ -422,6 +436,20 @@ class NavierStokesFluid(StokesFluid):
         opts = self.ns_options if full else dataclasses.replace(self.ns_options, ptc_steps=0, march_steps=0)
         for cs in self.solvers.values():
             cs.opt = opts
+
+    def flow_state(self) -> dict | None:
+        """Each channel's state, ``{side: (Δp, velocity-pressure dof values)}`` (`state`): the start
+        of a later response on the same geometry (the unsteady rung's start from a converged point,
+        which would otherwise march to that point's flow from rest: 4-18 min on the conforming
+        24 kPa point at level 0). None on more than one process (the values are each rank's own)."""
+        if self.comm.size > 1:
+            return None
+        return {side: cs.state() for side, cs in self.solvers.items()}
+
+    def set_flow_state(self, state: dict) -> None:
+        """Put back each channel's state taken by `flow_state` (on the current geometry)."""
+        for side, st in state.items():
+            self.solvers[side].restore(st)
 
     def tighten(self, coupling_residual: float) -> None:
         """Set the inexactness of the next response from the coupling residual (Eisenstat-Walker

@@ -180,6 +180,9 @@ class CoupledJunction:
         self.accelerator = make_accelerator(self.options)
         self._area = dev.upper.width * dev.lower.width
         self._converged: list[tuple[float, np.ndarray]] = []  # (dp, zeta) of converged points
+        # the fluid's state (`Fluid.flow_state`) of the converged points that have one, by dp:
+        # where the unsteady rung starts from
+        self._flows: dict[float, object] = {}
         self._sign = 0.0  # flow direction of the last nonzero point (IQN history is per direction)
         self.fluid_solves = 0
         self.last_load = None  # transmural load (Function) of the last solved point
@@ -223,14 +226,31 @@ class CoupledJunction:
         self.close()
         return False
 
-    def seed(self, points) -> None:
+    #: whether converged points keep the fluid's state (`flow_seed`); a knot's units share one
+    #: fluid, whose state after a point is only its last unit's
+    carries_flow = True
+
+    def seed(self, points, flow=None) -> None:
         """Start the predictor from earlier solutions: ``points`` = [(dp, deflection dofs), ...]
-        (e.g. the last converged points of a stored run, `MembraneMaps.zeta_dofs`)."""
+        (e.g. the last converged points of a stored run, `MembraneMaps.zeta_dofs`); ``flow``: a
+        ``(dp, state)`` of `flow_seed`, the fluid's state at one of them (ignored when its dp is
+        not among them)."""
         pad = 0 if self.walls is None else self.walls.size
         self._converged = [
             (float(dp), np.asarray(z, dtype=float).copy() if len(z) != self._nz else np.concatenate([z, np.zeros(pad)]))
             for dp, z in points
         ][-4:]
+        self._flows = {}
+        if flow is not None and self.carries_flow and any(d == float(flow[0]) for d, _ in self._converged):
+            self._flows[float(flow[0])] = flow[1]
+
+    def flow_seed(self):
+        """``(dp, state)``: the fluid's state (`Fluid.flow_state`) at the last converged point that
+        has one, or None (a linear fluid, several processes, no such point)."""
+        for dp, _ in reversed(self._converged):
+            if dp in self._flows:
+                return dp, self._flows[dp]
+        return None
 
     def membrane_maps(self) -> MembraneMaps:
         """The current deflection and load on the membrane's P1 vertices (`MembraneMaps`)."""
@@ -498,6 +518,11 @@ class CoupledJunction:
         if out.converged:
             self._converged.append((float(dp), fp.x.copy()))
             self._converged = self._converged[-4:]
+            state = self.fluid.flow_state() if self.carries_flow else None
+            kept = {d for d, _ in self._converged}
+            self._flows = {d: f for d, f in self._flows.items() if d in kept and d != float(dp)}
+            if state is not None:
+                self._flows[float(dp)] = state
             if checkpoint is not None:
                 checkpoint(list(self._converged))
         else:

@@ -44,6 +44,7 @@ class CoupledKnot(CoupledJunction):
     each unit's window is kept rigid (`window_walls`; a knot's units would each need their own
     block state in the fixed point)."""
 
+    carries_flow = False  # the units share the fluid objects
     window_walls = False
 
     def _check_knot(self, scene: Scene) -> None:

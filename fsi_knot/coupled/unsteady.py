@@ -46,11 +46,11 @@ the coupled junction in time at the applied pressure ``dp``:
   *relaxed*: the relaxation's predicted remaining change is at most `relax_tol` (``unsteady``
   False, Q its extrapolated limit, `relaxed_limit`); *quiet*: over the last `quiet_window` Q
   fluctuates within a band of `quiet_floor` to `mean_tol` of its mean with no drift (`quiet_band`; ``unsteady`` True, Q
-  that window's mean, known to `mean_tol` whatever the flow does inside the band); *stationary*: the
-  time means of Q over the last two windows differ by at most `mean_tol` (relative) and a window
-  holds at least `periods` periods of the dominant frequency (``unsteady`` True, Q the last
-  window's mean); at `t_max` without either the point is not converged (its Q is the last
-  window's mean, the message says by how much the means differ).
+  that window's mean, known to `mean_tol` whatever the flow does inside the band); *stationary*: over the
+  last `quiet_window` or `window` the time mean of Q is known to `mean_tol`, its 95 % interval
+  from the means of `batches` batches (`stationary_window`; ``unsteady`` True, Q that window's
+  mean, the message gives the interval); at `t_max` without either the point is not converged
+  (its Q is the last window's mean, the message gives its interval).
 
 The point result (`junction.PointResult`) stores the time-mean ``Q``, its rms fluctuation
 ``Q_rms`` over the last window, the dominant ``frequency`` (Hz, 0 for a settled flow), the
@@ -101,13 +101,21 @@ class UnsteadyOptions:
     hold: int = 10
     t_max: float = 60e-3  # the most time integrated (s)
     window: float = 15e-3  # averaging window (s)
-    periods: float = 2.0  # a window must hold this many periods of the dominant frequency
-    mean_tol: float = 2e-3  # stationary: the last two windows' means of Q differ by at most this
+    # stationary: over the last quiet_window or the last window after the ramp, the time mean of Q
+    # is known to mean_tol (relative): the 95 % confidence half-width from the means of `batches`
+    # equal batches of the window (Student's t, batches - 1 degrees of freedom) is at most mean_tol
+    # of the mean (`stationary_window`). A batch must outlast the flow's correlation: batches
+    # shorter than a period make neighbouring batch means differ by the oscillation's amplitude,
+    # which widens the interval (conservative). The conforming 28 kPa combined point fluctuates
+    # irregularly by +-0.2 %: the band test below never passes, and two full windows whose means
+    # agree (the test this replaced) needed 30 ms after the ramp, 57 min there
+    mean_tol: float = 2e-3
+    batches: int = 4
     # quiet: over the last quiet_window after the ramp (longer than the longest period the flow
     # shows, 7 ms), Q stays within a band of mean_tol of its mean, and the means of the window's
     # halves differ by at most mean_tol/4 (no drift): the time mean is then known to mean_tol
     # without two full windows (the conforming 28 kPa combined point stayed within 1.5e-3 from
-    # 3 ms on, and "stationary" needs 30 ms, 35 min at its 70 s per ms)
+    # 3 ms on, and two windows whose means agree needed 30 ms, 35 min at its 70 s per ms)
     quiet_window: float = 8e-3
     # ... and the band is at least quiet_floor: a flow whose Q moves by less (the coupling's noise
     # on a relaxation: 5e-5 on the conforming 2 kPa point) is steady, and left to the settled and
@@ -165,7 +173,6 @@ class UnsteadyOptions:
             "dt",
             "t_max",
             "window",
-            "periods",
             "mean_tol",
             "quiet_window",
             "quiet_floor",
@@ -187,6 +194,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
         if self.hold < 3:
             raise InputError(f"unsteady hold = {self.hold!r}: at least 3 steps")
+        if not 2 <= self.batches <= 20:
+            raise InputError(f"unsteady batches = {self.batches!r}: must be in [2, 20]")
 
 
 def membrane_frequency(membrane, width: float, density: float = 965.0) -> float:
@@ -423,6 +432,13 @@ class UnsteadyFluid:
     MAX_ROUNDS = 4
     forcing = 1.0
     coupling_tol = 1e-6  # the deflection's tolerance (`UnsteadyOptions.tol`)
+
+    def flow_state(self):
+        """None: the transient's state is the integrators' (`history`), not a steady start."""
+        return None
+
+    def set_flow_state(self, state) -> None:
+        pass
 
     def persist(self, full: bool) -> None:
         pass
@@ -690,22 +706,28 @@ def integrate_unsteady(
             f"after {1e3 * t_end:.3g} ms{before}"
         )
     else:
-        m2, rms = time_mean(run.t, run.Q, t_end - opt.window, t_end)
-        m1, _ = time_mean(run.t, run.Q, t_end - 2 * opt.window, t_end - opt.window)
-        out.Q, out.Q_rms = m2, rms
-        out.frequency = dominant_frequency(run.t, run.Q, t_end - 2 * opt.window, t_end)
+        w = stationary_window(run.t, run.Q, t_end - opt.ramp, opt) if status == "stationary" else None
+        w = opt.window if w is None else w
+        m, half = mean_interval(run.t, run.Q, t_end - w, t_end, opt.batches)
+        out.Q, out.Q_rms = time_mean(run.t, run.Q, t_end - w, t_end)
+        out.frequency = dominant_frequency(run.t, run.Q, t_end - w, t_end)
         out.unsteady = True
-        change = abs(m2 - m1) / abs(m2) if math.isfinite(m1) else math.inf
         out.converged = status == "stationary"
         what = "stationary" if out.converged else f"not stationary by t_max = {1e3 * opt.t_max:.3g} ms"
+        rel = half / abs(m) if math.isfinite(half) and m else math.inf
         out.message = (
-            f"unsteady, {what}: time-mean Q over the last {1e3 * opt.window:.3g} ms, rms {rms / abs(m2):.2e} of it, "
-            f"dominant frequency {out.frequency:.4g} Hz, window means differ by {change:.1e}{before}"
+            f"unsteady, {what}: time-mean Q over the last {1e3 * w:.3g} ms known to {rel:.1e} (95 % interval "
+            f"from {opt.batches} batch means; mean_tol {opt.mean_tol:g}), rms {out.Q_rms / abs(out.Q):.2e} of it, "
+            f"dominant frequency {out.frequency:.4g} Hz, after {1e3 * t_end:.3g} ms{before}"
         )
     if status == "steady":
         pass  # the steady solve recorded its point for the predictor
     elif out.converged:  # the predictor of later points: the last window's mean deflection
-        span = opt.quiet_window if status == "quiet" else opt.window
+        span = (
+            opt.quiet_window
+            if status == "quiet"
+            else (stationary_window(run.t, run.Q, t_end - opt.ramp, opt) or opt.window)
+        )
         mean_zeta = np.mean([z for tt, z in recent if tt > t_end - span], axis=0) if out.unsteady else zetas[0][1]
         junction._converged.append((float(dp), np.asarray(mean_zeta).copy()))
         junction._converged = junction._converged[-4:]
@@ -847,7 +869,8 @@ def _ramped(p0: float, p1: float, t: float, ramp: float) -> float:
 def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
     """The start of the integration: ``(deflection, its applied pressure)``. The converged point
     of the same sign nearest to ``dp`` (`CoupledJunction.seed`/its converged points), whose flow
-    the steady rung recomputes on its deflection (the channels' states then are that point's:
+    the steady rung recomputes on its deflection (from that point's stored flow where the junction
+    kept it, `CoupledJunction.flow_seed`: else a march from rest) (the channels' states then are that point's:
     the pressure is switched from its value to ``dp`` at t = 0); without one, rest (the pressure
     switched on at t = 0)."""
     fluid = junction.fluid
@@ -855,6 +878,10 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
     if pts:
         d0, z0 = min(pts, key=lambda p: abs(abs(p[0]) - abs(dp)))
         _place(junction, z0)
+        state = junction._flows.get(d0)
+        if state is not None:  # that point's flow: the steady Newton converges from it at once
+            fluid.set_flow_state(state)
+            log.info("unsteady dp = %g Pa: the %g Pa point's flow restored", dp, d0)
         fluid.persist(True)
         tol = junction.options.tol
         try:
@@ -925,11 +952,48 @@ def _stop(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
     band = quiet_band(t, Q, t_end - opt.ramp, opt)
     if band is not None and opt.quiet_floor <= band <= opt.mean_tol:
         return "quiet"
-    if t_end < 2 * opt.window:
-        return ""
-    m2, _ = time_mean(t, Q, t_end - opt.window, t_end)
-    m1, _ = time_mean(t, Q, t_end - 2 * opt.window, t_end - opt.window)
-    f = dominant_frequency(t, Q, t_end - 2 * opt.window, t_end)
-    if abs(m2 - m1) <= opt.mean_tol * abs(m2) and f * opt.window >= opt.periods:
+    if stationary_window(t, Q, t_end - opt.ramp, opt) is not None:
         return "stationary"
     return ""
+
+
+def mean_interval(t, Q, t0: float, t1: float, batches: int) -> tuple[float, float]:
+    """The time mean of Q over (t0, t1] and the half-width of its 95 % confidence interval by
+    batch means: the window cut into ``batches`` equal batches, ``t_{0.975, b-1} s/sqrt(b)`` with
+    ``s`` the standard deviation of the batch means (Student's t; the batches taken as
+    independent, so a flow correlated over longer than a batch widens the interval, a periodic
+    one by its amplitude). NaN where a batch holds no step."""
+    from scipy.stats import t as student
+
+    edges = np.linspace(t0, t1, batches + 1)
+    means = np.array([time_mean(t, Q, a, b)[0] for a, b in zip(edges[:-1], edges[1:])])
+    m = time_mean(t, Q, t0, t1)[0]
+    if not np.all(np.isfinite(means)) or not math.isfinite(m):
+        return math.nan, math.nan
+    s = float(np.std(means, ddof=1))
+    return m, float(student.ppf(0.975, batches - 1) * s / math.sqrt(batches))
+
+
+def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
+    """The averaging window (s) over which the time mean of Q is known to `UnsteadyOptions.mean_tol`:
+    the shorter of `quiet_window` and `window` that lies after the pressure stopped changing
+    (``t_since``: the time since, s), holds at least ``5 batches`` steps and whose mean's 95 %
+    half-width (`mean_interval`) is at most ``mean_tol`` of it; None if neither."""
+    if len(t) == 0:
+        return None
+    t, Q = np.asarray(t), np.asarray(Q)
+    t_end = t[-1]
+    for w in sorted({opt.quiet_window, opt.window}):
+        b = w / opt.batches
+        if t_since < w + b or np.count_nonzero(t > t_end - w + 1e-15) < 5 * opt.batches:
+            continue
+        # at every step of the last batch (a test passed at one step only may be the phase of an
+        # oscillation at which the batch means happen to agree)
+        ends = np.flatnonzero(t > t_end - b + 1e-15)
+        for k in ends[::-1]:
+            m, half = mean_interval(t[: k + 1], Q[: k + 1], t[k] - w, t[k], opt.batches)
+            if not (math.isfinite(half) and m != 0 and half <= opt.mean_tol * abs(m)):
+                break
+        else:
+            return float(w)
+    return None

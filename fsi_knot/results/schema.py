@@ -11,6 +11,7 @@ dtypes and units from here, and nothing else in the package spells them::
         history/pNNNN/<column> for HISTORY_COLUMNS  per-point coupling history
         fields/points, fields/cells, fields/<name> for FIELD_COLUMNS  membrane maps per point
         checkpoint/dp, checkpoint/zeta_dofs       the predictor's last converged states (resume)
+        checkpoint/flow/<side>                    the fluid's state at the last of them (resume)
     /calibration/<scene_id>/<knot>/<tail>/<method>/  fits of the reduced model (CALIBRATION_*)
     /tradeoff/<shape>/                  the speed/accuracy analysis of a trade-off study
 
@@ -136,6 +137,10 @@ CHECKPOINT_COLUMNS = (
     ("dp", "Pa", "applied pressure of each state"),
     ("zeta_dofs", "m", "deflection at the membrane's P2 dofs, one row per state"),
 )
+#: ... and the fluid's state at the last of them that has one (a nonlinear fluid on one process,
+#: `CoupledJunction.flow_seed`): per channel side a dataset of its velocity-pressure dof values,
+#: attribute ``drop`` its pressure drop [Pa]; the group's attribute ``dp`` the state's applied pressure
+CHECKPOINT_FLOW = "flow"
 
 #: attributes of a run group
 RUN_ATTRS = {
@@ -186,6 +191,10 @@ DESCRIPTIONS = {
     **{f"history/{c.name}": c.doc for c in HISTORY_COLUMNS},
     **{f"fields/{name}": doc for name, _, doc in FIELD_COLUMNS + FIELD_MESH},
     **{f"{CHECKPOINT_GROUP}/{name}": doc for name, _, doc in CHECKPOINT_COLUMNS},
+    **{
+        f"{CHECKPOINT_FLOW}/{side}": f"the {side} channel's velocity-pressure dof values at the checkpoint's last flow"
+        for side in ("upper", "lower")
+    },
     f"{REDUCED_GROUP}/dp": "applied pressure of the reduced-model curve",
     f"{REDUCED_GROUP}/Q": "flow rate of the reduced model (the paper's constants of the scene)",
     "dp_m": "transmural pressure of each junction (rows: units) of the reduced model",

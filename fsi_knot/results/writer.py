@@ -289,12 +289,15 @@ class RunWriter:
         point: int = -1,
         elapsed: float = 0.0,
         sequence: Iterable[float] = (),
+        flow=None,
     ) -> None:
         """Replace the run's checkpoint with ``states`` = [(dp, deflection dofs), ...], the
         junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``), taken while
         solving point ``point`` after ``elapsed`` s of wall time on it (see `carried_time`), in the
         pressure sub-step ``sequence`` [Pa] (its stages, the point's own pressure last; empty
-        outside sub-steps; see `sequence`)."""
+        outside sub-steps; see `sequence`). ``flow``: ``(dp, {side: (drop, values)})``, the fluid's
+        state at one of them (`CoupledJunction.flow_seed`; see `flow_seed`), or None (none kept;
+        an earlier one is removed)."""
         states = list(states)
         sequence = np.asarray(list(sequence), float)
         if not states:
@@ -314,10 +317,46 @@ class RunWriter:
                 ds.resize(d.shape)
                 ds[...] = d
             c.attrs["point"], c.attrs["elapsed"] = int(point), float(elapsed)
+            self._write_flow(c, flow)
             if sequence.size:
                 c.attrs["sequence"] = sequence
             elif "sequence" in c.attrs:
                 del c.attrs["sequence"]
+
+    @staticmethod
+    def _write_flow(c: h5py.Group, flow) -> None:
+        g = c.get(S.CHECKPOINT_FLOW)
+        if flow is None:
+            if g is not None:
+                del c[S.CHECKPOINT_FLOW]
+            return
+        dp, state = flow
+        g = c.require_group(S.CHECKPOINT_FLOW)
+        for side, (drop, values) in state.items():
+            values = np.asarray(values, np.float64)
+            ds = g.get(side)
+            if ds is None or ds.shape != values.shape:  # same shape: rewritten in place (no lost space)
+                if ds is not None:
+                    del g[side]
+                ds = g.create_dataset(side, shape=values.shape, dtype=np.float64)
+                ds.attrs["units"] = "m/s, Pa"  # velocity and pressure dofs together
+                _describe(ds)
+            ds[...] = values
+            ds.attrs["drop"] = float(drop)
+        g.attrs["dp"] = float(dp)
+
+    def flow_seed(self):
+        """``(dp, {side: (drop, values)})`` of the checkpoint's fluid state (`checkpoint`'s
+        ``flow``), or None (none stored, or its dp is not one of the checkpoint's states)."""
+        with self._open() as f:
+            c = f[self.run].get(S.CHECKPOINT_GROUP)
+            g = c.get(S.CHECKPOINT_FLOW) if isinstance(c, h5py.Group) else None
+            if not isinstance(g, h5py.Group) or "dp" not in g.attrs or "dp" not in c:
+                return None
+            dp = float(g.attrs["dp"])
+            if not np.any(np.asarray(c["dp"]) == dp):
+                return None
+            return dp, {side: (float(g[side].attrs["drop"]), np.asarray(g[side])) for side in g}
 
     def carried_time(self, point: int) -> float:
         """Wall time [s] already spent on point ``point`` before the study was killed: the

@@ -158,7 +158,8 @@ def run_coupled(
             n0 = w.start(_run_attrs(spec), reduced_curve=_reduced(spec), fields_mesh=mesh, extra=extra)
             seeds = w.seeds()
         n0 = comm.bcast(n0, root=0)
-        junction.seed(comm.bcast(seeds, root=0))
+        flow = w.flow_seed() if root and comm.size == 1 else None  # a rank's own values: serial only
+        junction.seed(comm.bcast(seeds, root=0), flow=flow)
         checks = _Warnings(spec.scene)
         done = 0
         for i in range(n0, len(spec.dp)):
@@ -172,7 +173,13 @@ def run_coupled(
             t0 = time.perf_counter()
 
             def checkpoint(states, sequence, i=i, t0=t0, carried=carried):
-                w.checkpoint(states, point=i, elapsed=carried + time.perf_counter() - t0, sequence=sequence)
+                w.checkpoint(
+                    states,
+                    point=i,
+                    elapsed=carried + time.perf_counter() - t0,
+                    sequence=sequence,
+                    flow=junction.flow_seed() if comm.size == 1 else None,
+                )
 
             r = junction.solve(
                 dp,

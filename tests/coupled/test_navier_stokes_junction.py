@@ -151,3 +151,30 @@ def test_the_inertia_law_predicts_a_point_it_was_not_fitted_to():
     measured = 1 - q["navier-stokes"] / q["stokes"]
     re = reduced_reynolds(j.scene, q["stokes"])
     assert abs(np.log(inertia_effect(re, "conforming") / measured)) <= 2 * INERTIA_LAW["conforming"].rms
+
+
+def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_march(ns0):
+    """After a converged point the junction keeps both channels' states (`flow_seed`, what a
+    study's checkpoint stores). The unsteady rung's start from that point (`_initial_state`, on
+    channels left elsewhere by a failed attempt: here reset to rest) restores them, and the
+    steady response on the point's deflection is converged with fewer Newton steps than from rest
+    (the march a resumed 28 kPa point took 4-18 min for), to the point's Q."""
+    from fsi_knot.coupled import unsteady as us
+
+    r = ns0.solve(6e3)
+    assert r.converged
+    dp, state = ns0.flow_seed()
+    assert dp == 6e3 and set(state) == {"upper", "lower"}
+    steps = {}
+    for kept in (True, False):
+        for cs in ns0.fluid.solvers.values():
+            cs.reset()
+        if not kept:
+            ns0._flows = {}
+        before = ns0.fluid.affine_steps
+        x, d0 = us._initial_state(ns0, 7e3)
+        steps[kept] = ns0.fluid.affine_steps - before
+        assert d0 == 6e3 and np.array_equal(x, ns0._converged[-1][1])
+        for cs in ns0.fluid.solvers.values():
+            assert cs.fluxes()[1] == pytest.approx(r.Q, rel=1e-6)
+    assert steps[True] < steps[False]

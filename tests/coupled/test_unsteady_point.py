@@ -51,8 +51,10 @@ def stop_time(t, Q, opt) -> tuple[str, float]:
 
 
 def test_stopping_rule_tells_stationary_settled_relaxed_and_drifting_signals_apart():
-    """Windows of 15 ms, mean tolerance 2e-3: a 250 Hz oscillation of 1 % with 0.3 % noise
-    stops as stationary once two windows are in (30 ms); a constant as settled (its last 10 steps
+    """Windows of 8 and 15 ms, mean tolerance 2e-3, four batches: a 250 Hz oscillation of 1 % with
+    0.3 % noise stops as stationary over the 15 ms window (its 2 ms batches of the 8 ms one are
+    half periods, whose means differ by the amplitude) once the mean's 95 % interval has been
+    within 2e-3 for a batch (3.75 ms), with Q within a third of mean_tol of 1; a constant as settled (its last 10 steps
     within 1e-8); an exponential approach 1 - 0.2 exp(-t/τ) as relaxed once the remaining change
     0.2 exp(-t/τ) is relax_tol (at τ ln(0.2/relax_tol), within a window), with Q extrapolated to its limit within
     a tenth of that (the geometric decay of window means is exact for an exponential, up to the
@@ -62,7 +64,10 @@ def test_stopping_rule_tells_stationary_settled_relaxed_and_drifting_signals_apa
     rng = np.random.default_rng(3)
     osc = 0.01 * np.sin(2 * np.pi * 250 * t) + 0.003 * rng.standard_normal(t.size)
     status, when = stop_time(t, 1.0 + osc, opt)
-    assert status == "stationary" and when == pytest.approx(0.03, abs=2e-4)
+    assert status == "stationary" and opt.ramp + opt.window + opt.window / 4 <= when + 1e-9 < 0.03
+    k = int(round(when / 1e-4))
+    assert us.stationary_window(t[:k], 1.0 + osc[:k], when - opt.ramp, opt) == opt.window
+    assert us.time_mean(t[:k], 1.0 + osc[:k], when - opt.window, when)[0] == pytest.approx(1.0, abs=opt.mean_tol / 3)
     assert stop_time(t, np.full(t.size, 1.5), opt)[0] == "settled"
     for tau in (2e-3, 4e-3):
         relax = 1.0 - 0.2 * np.exp(-t / tau)
@@ -79,7 +84,7 @@ def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_win
     """quiet_window 8 ms, ramp 2 ms, mean tolerance 2e-3: a 300 Hz wobble of ±0.6e-3 with noise
     of 1e-4 (band about 1.6e-3) stops as quiet as soon as 8 ms after the ramp lie in the band
     (at 10 ms), with Q its window mean (1 to 1e-4); the same wobble at ±1.5e-3 (band 3e-3) is
-    not quiet, and stops as stationary at 30 ms; a drift of 0.6e-3 per 4 ms inside the band
+    not quiet, and stops as stationary later; a drift of 0.6e-3 per 4 ms inside the band
     (halves' means 0.6e-3 apart, above mean_tol/4) never stops as quiet, nor does a slow
     monotone relaxation inside it, nor a wobble below quiet_floor (the coupling's noise: the 2 kPa
     point of the slow test below stopped as quiet without these, instead of settling)."""
@@ -96,13 +101,54 @@ def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_win
     assert band is not None and 1.2e-3 < band <= opt.mean_tol
     assert us.time_mean(t[:k], Q[:k], when - opt.quiet_window, when)[0] == pytest.approx(1.0, abs=1e-4)
     status, when = stop_time(t, 1.0 + 1.5e-3 * wobble + noise, opt)
-    assert status == "stationary" and when == pytest.approx(2 * opt.window, abs=2e-4)
+    assert status == "stationary" and when > opt.ramp + opt.quiet_window
     Qd = 1.0 + 0.15 * t + 0.2e-3 * wobble  # 0.6e-3 per 4 ms: band 1.6e-3 over 8 ms
     assert all(us._stop(run_of(t[:k], Qd[:k]), opt) != "quiet" for k in range(1, t.size + 1))
     slow = 1.0 + 0.025 * t  # a slow monotone approach, 1e-4 per 4 ms, inside the band: no fluctuation
     assert all(us._stop(run_of(t[:k], slow[:k]), opt) != "quiet" for k in range(1, t.size + 1))
     faint = 1.0 + 2e-5 * wobble  # a flow steady to the coupling's noise (band 4e-5 < quiet_floor)
     assert all(us._stop(run_of(t[:k], faint[:k]), opt) != "quiet" for k in range(1, t.size + 1))
+
+
+def test_an_irregular_flow_stops_once_its_mean_is_known_to_mean_tol_and_not_before():
+    """Q = 1 + 1e-3 (sin(2πt/4.1 ms) + 0.7 sin(2πt/6.7 ms + 1) + 0.5 sin(2πt/3.1 ms + 2)): an
+    irregular flow of the periods the conforming junction shows, its band 4e-3 (twice mean_tol,
+    like the combined 28 kPa point's ±0.2 %), so never quiet. Its mean is known to mean_tol over
+    the 8 ms window: it stops as stationary 8 ms after the ramp plus a batch (2 ms), with Q within
+    mean_tol/4 of 1 (the rule this replaced, two 15 ms windows whose means agree, waited 30 ms).
+    Over random oscillations (100-400 Hz, 0.1-2 %, a second tone, noise up to half the amplitude,
+    the flow's 3-7 ms periods inside) every stopped mean is within mean_tol/2 of the true one;
+    the same signals at ten times their amplitude (a band of 2-40 %) are known to mean_tol only
+    later, or never by 80 ms, and never stop wrong by more than mean_tol."""
+    opt = us.UnsteadyOptions()
+    t = np.arange(1, 801) * 1e-4
+    Q = 1 + 1e-3 * (
+        np.sin(2 * np.pi * t / 4.1e-3)
+        + 0.7 * np.sin(2 * np.pi * t / 6.7e-3 + 1)
+        + 0.5 * np.sin(2 * np.pi * t / 3.1e-3 + 2)
+    )
+    assert 3.5e-3 < Q.max() - Q.min() < 4.5e-3
+    status, when = stop_time(t, Q, opt)
+    assert status == "stationary"
+    assert when == pytest.approx(opt.ramp + opt.quiet_window + opt.quiet_window / opt.batches, abs=2e-4)
+    k = int(round(when / 1e-4))
+    assert us.time_mean(t[:k], Q[:k], when - opt.quiet_window, when)[0] == pytest.approx(1.0, abs=opt.mean_tol / 4)
+    rng = np.random.default_rng(1)
+    worst, stopped = {1.0: 0.0, 10.0: 0.0}, {1.0: 0, 10.0: 0}
+    for _ in range(20):
+        A, f, ph = 10 ** rng.uniform(-3, -1.7), rng.uniform(100, 400), rng.uniform(0, 2 * np.pi)
+        shape = np.sin(2 * np.pi * f * t + ph) + 0.3 * np.sin(2 * np.pi * 1.37 * f * t)
+        noise = rng.uniform(0, 0.5) * rng.standard_normal(t.size)
+        for scale in (1.0, 10.0):
+            Qs = 1 + scale * A * (shape + noise)
+            for k in range(1, t.size + 1):
+                w = us.stationary_window(t[:k], Qs[:k], t[k - 1] - opt.ramp, opt)
+                if w is not None:
+                    err = abs(us.time_mean(t[:k], Qs[:k], t[k - 1] - w, t[k - 1])[0] - 1)
+                    worst[scale], stopped[scale] = max(worst[scale], err), stopped[scale] + 1
+                    break
+    assert stopped[1.0] >= 12 and worst[1.0] <= opt.mean_tol / 2
+    assert stopped[10.0] < stopped[1.0] and worst[10.0] <= opt.mean_tol
 
 
 def first_probe(t, Q, opt, t_since0=0.0) -> float:

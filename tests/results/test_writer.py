@@ -78,3 +78,33 @@ def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_p
     with h5py.File(path, "r") as f:
         c = f["runs/s/k12/stokes_L0/checkpoint"]
         assert c["zeta_dofs"].fletcher32 and c["dp"].attrs["units"] == "Pa" and c["zeta_dofs"].attrs["units"] == "m"
+
+
+def test_the_checkpoint_keeps_the_fluids_state_at_one_of_its_states(tmp_path):
+    """`checkpoint`'s ``flow`` (the junction's `flow_seed`: a channel state per side) comes back
+    from `flow_seed` as written, with its pressure drops; it is rewritten in place (a sweep of
+    60 000 values a side per point does not grow the file), removed by a checkpoint without one,
+    and ignored when its dp is not among the checkpoint's states (it could not seed them)."""
+    path = tmp_path / "r.h5"
+    create_store(path, {"study": "", "study_name": "t"})
+    w = RunWriter(path, "runs/s/k12/navier-stokes_L0")
+    w.start({"scene": "", "fidelity": "navier-stokes", "level": 0, "knot": "[12]", "n_points": 9})
+    assert w.flow_seed() is None
+    rng = np.random.default_rng(1)
+    z = [(1e3, rng.standard_normal(50)), (2e3, rng.standard_normal(50))]
+    flow = {"upper": (1500.0, rng.standard_normal(60000)), "lower": (500.0, rng.standard_normal(40000))}
+    w.checkpoint(z, flow=(2e3, flow))
+    size = path.stat().st_size
+    for k in range(3):
+        w.checkpoint(z, flow=(2e3, {s: (d + k, v + k) for s, (d, v) in flow.items()}))
+    assert path.stat().st_size <= size + 4096
+    dp, got = w.flow_seed()
+    assert dp == 2e3 and set(got) == {"upper", "lower"}
+    for side, (drop, values) in flow.items():
+        assert got[side][0] == drop + 2 and np.array_equal(got[side][1], values + 2)
+    w.checkpoint(z[:1], flow=(2e3, flow))  # 2 kPa is not a state of this checkpoint
+    assert w.flow_seed() is None
+    w.checkpoint(z)
+    assert w.flow_seed() is None
+    with h5py.File(path, "r") as f:
+        assert "flow" not in f["runs/s/k12/navier-stokes_L0/checkpoint"]
