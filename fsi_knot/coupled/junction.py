@@ -180,8 +180,8 @@ class CoupledJunction:
         self.accelerator = make_accelerator(self.options)
         self._area = dev.upper.width * dev.lower.width
         self._converged: list[tuple[float, np.ndarray]] = []  # (dp, zeta) of converged points
-        # the fluid's state (`Fluid.flow_state`) of the converged points that have one, by dp:
-        # where the unsteady rung starts from
+        # the fluid's state (`Fluid.flow_state`) of the converged points that have one, by dp
+        # (an unsteady point's: its last step, `unsteady.Transient`): where the unsteady rung starts
         self._flows: dict[float, object] = {}
         self._sign = 0.0  # flow direction of the last nonzero point (IQN history is per direction)
         self.fluid_solves = 0
@@ -242,14 +242,24 @@ class CoupledJunction:
         ][-4:]
         self._flows = {}
         if flow is not None and self.carries_flow and any(d == float(flow[0]) for d, _ in self._converged):
-            self._flows[float(flow[0])] = flow[1]
+            from .unsteady import Transient
+
+            dp, state, x = flow
+            self._flows[float(dp)] = state if x is None else Transient(np.asarray(x, dtype=float).copy(), state)
 
     def flow_seed(self):
-        """``(dp, state)``: the fluid's state (`Fluid.flow_state`) at the last converged point that
-        has one, or None (a linear fluid, several processes, no such point)."""
+        """``(dp, state, x)``: the fluid's state (`Fluid.flow_state`) at the last converged point
+        that has one, ``x`` None for a steady point's, the coupled state of its last step for an
+        unsteady point's (`unsteady.Transient`); or None (a linear fluid, several processes, no
+        such point)."""
+        from .unsteady import Transient
+
         for dp, _ in reversed(self._converged):
-            if dp in self._flows:
-                return dp, self._flows[dp]
+            f = self._flows.get(dp)
+            if isinstance(f, Transient):
+                return dp, f.flows, f.x
+            if f is not None:
+                return dp, f, None
         return None
 
     def membrane_maps(self) -> MembraneMaps:

@@ -501,6 +501,18 @@ def dominant_frequency(t: np.ndarray, y: np.ndarray, t0: float, t1: float) -> fl
     return float(freqs[k])
 
 
+@dataclass(frozen=True)
+class Transient:
+    """The last step of an unsteady point (SI): its coupled state ``x`` (deflection dofs, then the
+    walls') and each channel's ``(drop, dof values)``. A later point's integration starts from it
+    (`_initial_state`): the time-mean deflection such a point leaves for the predictor has no
+    steady flow of its own to recompute (the steady rung failed there), and a start from rest
+    ramps the whole pressure against the fluid's added mass."""
+
+    x: np.ndarray
+    flows: dict
+
+
 @dataclass
 class UnsteadyRun:
     """The time series of an unsteady point (SI): one entry per step."""
@@ -660,6 +672,11 @@ def integrate_unsteady(
         status = status or "t_max"
     finally:
         junction.fluid = steady_fluid
+        # the flow of the last step, on its geometry: where the next point's integration starts
+        snapshot = None
+        if fp is not None and status in ("quiet", "stationary"):
+            flows = {side: (ufluid._drop[side], uc.w.x.array.copy()) for side, uc in ufluid.channels.items()}
+            snapshot = Transient(fp.x.copy(), flows)
         ufluid.close()
     run.status = status
     t_end = run.t[-1] if run.t else 0.0
@@ -731,6 +748,10 @@ def integrate_unsteady(
         mean_zeta = np.mean([z for tt, z in recent if tt > t_end - span], axis=0) if out.unsteady else zetas[0][1]
         junction._converged.append((float(dp), np.asarray(mean_zeta).copy()))
         junction._converged = junction._converged[-4:]
+        kept = {d for d, _ in junction._converged}
+        junction._flows = {d: f for d, f in junction._flows.items() if d in kept and d != float(dp)}
+        if snapshot is not None and out.unsteady:
+            junction._flows[float(dp)] = snapshot
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
@@ -870,15 +891,21 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
     """The start of the integration: ``(deflection, its applied pressure)``. The converged point
     of the same sign nearest to ``dp`` (`CoupledJunction.seed`/its converged points), whose flow
     the steady rung recomputes on its deflection (from that point's stored flow where the junction
-    kept it, `CoupledJunction.flow_seed`: else a march from rest) (the channels' states then are that point's:
+    kept it, `CoupledJunction.flow_seed`: else a march from rest); from an unsteady point, its
+    last step (`Transient`) as it was (the channels' states then are that point's:
     the pressure is switched from its value to ``dp`` at t = 0); without one, rest (the pressure
     switched on at t = 0)."""
     fluid = junction.fluid
     pts = [(d, z) for d, z in junction._converged if d != 0 and np.sign(d) == np.sign(dp)]
     if pts:
         d0, z0 = min(pts, key=lambda p: abs(abs(p[0]) - abs(dp)))
-        _place(junction, z0)
         state = junction._flows.get(d0)
+        if isinstance(state, Transient):  # an unsteady point's last step: its flow as it was
+            _place(junction, state.x)
+            fluid.set_flow_state(state.flows)
+            log.info("unsteady dp = %g Pa: starts from the last step of the unsteady %g Pa point", dp, d0)
+            return np.asarray(state.x, dtype=float).copy(), float(d0)
+        _place(junction, z0)
         if state is not None:  # that point's flow: the steady Newton converges from it at once
             fluid.set_flow_state(state)
             log.info("unsteady dp = %g Pa: the %g Pa point's flow restored", dp, d0)

@@ -139,7 +139,8 @@ CHECKPOINT_COLUMNS = (
 )
 #: ... and the fluid's state at the last of them that has one (a nonlinear fluid on one process,
 #: `CoupledJunction.flow_seed`): per channel side a dataset of its velocity-pressure dof values,
-#: attribute ``drop`` its pressure drop [Pa]; the group's attribute ``dp`` the state's applied pressure
+#: attribute ``drop`` its pressure drop [Pa]; the group's attribute ``dp`` the state's applied pressure;
+#: for an unsteady point's last step also ``x``, its coupled state (deflection dofs, then the walls')
 CHECKPOINT_FLOW = "flow"
 
 #: attributes of a run group
@@ -195,6 +196,7 @@ DESCRIPTIONS = {
         f"{CHECKPOINT_FLOW}/{side}": f"the {side} channel's velocity-pressure dof values at the checkpoint's last flow"
         for side in ("upper", "lower")
     },
+    f"{CHECKPOINT_FLOW}/x": "the coupled state (deflection dofs, then the walls') of the unsteady step whose flow it is",
     f"{REDUCED_GROUP}/dp": "applied pressure of the reduced-model curve",
     f"{REDUCED_GROUP}/Q": "flow rate of the reduced model (the paper's constants of the scene)",
     "dp_m": "transmural pressure of each junction (rows: units) of the reduced model",

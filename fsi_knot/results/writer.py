@@ -295,9 +295,10 @@ class RunWriter:
         junction's last converged states (`CoupledJunction.solve`'s ``checkpoint``), taken while
         solving point ``point`` after ``elapsed`` s of wall time on it (see `carried_time`), in the
         pressure sub-step ``sequence`` [Pa] (its stages, the point's own pressure last; empty
-        outside sub-steps; see `sequence`). ``flow``: ``(dp, {side: (drop, values)})``, the fluid's
-        state at one of them (`CoupledJunction.flow_seed`; see `flow_seed`), or None (none kept;
-        an earlier one is removed)."""
+        outside sub-steps; see `sequence`). ``flow``: ``(dp, {side: (drop, values)}[, x])``, the
+        fluid's state at one of them (`CoupledJunction.flow_seed`; ``x`` the coupled state of an
+        unsteady point's last step, whose flow it is; see `flow_seed`), or None (none kept; an
+        earlier one is removed)."""
         states = list(states)
         sequence = np.asarray(list(sequence), float)
         if not states:
@@ -330,24 +331,28 @@ class RunWriter:
             if g is not None:
                 del c[S.CHECKPOINT_FLOW]
             return
-        dp, state = flow
+        dp, state, x = flow if len(flow) == 3 else (*flow, None)
         g = c.require_group(S.CHECKPOINT_FLOW)
-        for side, (drop, values) in state.items():
+        if x is None and "x" in g:
+            del g["x"]
+        items = list(state.items()) + ([] if x is None else [("x", (math.nan, x))])
+        for side, (drop, values) in items:
             values = np.asarray(values, np.float64)
             ds = g.get(side)
             if ds is None or ds.shape != values.shape:  # same shape: rewritten in place (no lost space)
                 if ds is not None:
                     del g[side]
                 ds = g.create_dataset(side, shape=values.shape, dtype=np.float64)
-                ds.attrs["units"] = "m/s, Pa"  # velocity and pressure dofs together
+                ds.attrs["units"] = "m" if side == "x" else "m/s, Pa"  # velocity and pressure dofs together
                 _describe(ds)
             ds[...] = values
             ds.attrs["drop"] = float(drop)
         g.attrs["dp"] = float(dp)
 
     def flow_seed(self):
-        """``(dp, {side: (drop, values)})`` of the checkpoint's fluid state (`checkpoint`'s
-        ``flow``), or None (none stored, or its dp is not one of the checkpoint's states)."""
+        """``(dp, {side: (drop, values)}, x)`` of the checkpoint's fluid state (`checkpoint`'s
+        ``flow``; ``x`` None for a steady point's, an unsteady point's last step's coupled state
+        otherwise), or None (none stored, or its dp is not one of the checkpoint's states)."""
         with self._open() as f:
             c = f[self.run].get(S.CHECKPOINT_GROUP)
             g = c.get(S.CHECKPOINT_FLOW) if isinstance(c, h5py.Group) else None
@@ -356,7 +361,8 @@ class RunWriter:
             dp = float(g.attrs["dp"])
             if not np.any(np.asarray(c["dp"]) == dp):
                 return None
-            return dp, {side: (float(g[side].attrs["drop"]), np.asarray(g[side])) for side in g}
+            flows = {side: (float(g[side].attrs["drop"]), np.asarray(g[side])) for side in g if side != "x"}
+            return dp, flows, (np.asarray(g["x"]) if "x" in g else None)
 
     def carried_time(self, point: int) -> float:
         """Wall time [s] already spent on point ``point`` before the study was killed: the

@@ -163,8 +163,8 @@ def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_
 
     r = ns0.solve(6e3)
     assert r.converged
-    dp, state = ns0.flow_seed()
-    assert dp == 6e3 and set(state) == {"upper", "lower"}
+    dp, state, x = ns0.flow_seed()
+    assert dp == 6e3 and set(state) == {"upper", "lower"} and x is None
     steps = {}
     for kept in (True, False):
         for cs in ns0.fluid.solvers.values():
@@ -178,3 +178,31 @@ def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_
         for cs in ns0.fluid.solvers.values():
             assert cs.fluxes()[1] == pytest.approx(r.Q, rel=1e-6)
     assert steps[True] < steps[False]
+
+
+def test_an_unsteady_points_last_step_starts_the_next_integration_as_it_was(ns0):
+    """An unsteady point leaves its last step (`Transient`: the coupled state and each channel's
+    flow) beside its time-mean deflection: the next point's integration starts from it as it was,
+    geometry and flow, with no steady response (none exists there); `flow_seed` gives it with
+    its coupled state (a resumed run starts there too, `seed`)."""
+    from fsi_knot.coupled import unsteady as us
+
+    r = ns0.solve(5e3)
+    assert r.converged
+    d0, state, _ = ns0.flow_seed()
+    x = ns0._converged[-1][1] * 1.01
+    flows = {side: (drop, values * 1.01) for side, (drop, values) in state.items()}
+    ns0._converged.append((5.5e3, ns0._converged[-1][1]))
+    ns0._flows[5.5e3] = us.Transient(x, flows)
+    before = ns0.fluid.affine_steps
+    got, start = us._initial_state(ns0, 5.6e3)  # the nearest converged point: 5.5 kPa
+    assert ns0.fluid.affine_steps == before and start == 5.5e3
+    assert np.array_equal(got, x) and np.array_equal(ns0.zeta.x.array, x[: ns0._nz])
+    for side, (drop, values) in flows.items():
+        assert ns0.fluid.solvers[side].state()[0] == drop
+        assert np.array_equal(ns0.fluid.solvers[side].state()[1], values)
+    dp, got_flows, got_x = ns0.flow_seed()
+    assert dp == 5.5e3 and np.array_equal(got_x, x) and got_flows is flows
+    ns0.seed(list(ns0._converged), flow=(dp, flows, x))  # as a resumed run seeds it
+    assert isinstance(ns0._flows[5.5e3], us.Transient) and np.array_equal(ns0._flows[5.5e3].x, x)
+    assert d0 == 5e3

@@ -82,7 +82,8 @@ def test_the_checkpoint_seeds_a_resumed_run_without_fields_and_is_rewritten_in_p
 
 def test_the_checkpoint_keeps_the_fluids_state_at_one_of_its_states(tmp_path):
     """`checkpoint`'s ``flow`` (the junction's `flow_seed`: a channel state per side) comes back
-    from `flow_seed` as written, with its pressure drops; it is rewritten in place (a sweep of
+    from `flow_seed` as written, with its pressure drops (and an unsteady point's coupled state
+    where given); it is rewritten in place (a sweep of
     60 000 values a side per point does not grow the file), removed by a checkpoint without one,
     and ignored when its dp is not among the checkpoint's states (it could not seed them)."""
     path = tmp_path / "r.h5"
@@ -98,10 +99,15 @@ def test_the_checkpoint_keeps_the_fluids_state_at_one_of_its_states(tmp_path):
     for k in range(3):
         w.checkpoint(z, flow=(2e3, {s: (d + k, v + k) for s, (d, v) in flow.items()}))
     assert path.stat().st_size <= size + 4096
-    dp, got = w.flow_seed()
-    assert dp == 2e3 and set(got) == {"upper", "lower"}
+    dp, got, x = w.flow_seed()
+    assert dp == 2e3 and set(got) == {"upper", "lower"} and x is None
     for side, (drop, values) in flow.items():
         assert got[side][0] == drop + 2 and np.array_equal(got[side][1], values + 2)
+    w.checkpoint(z, flow=(2e3, flow, np.arange(7.0)))  # an unsteady point's last step
+    dp, got, x = w.flow_seed()
+    assert np.array_equal(x, np.arange(7.0)) and np.array_equal(got["upper"][1], flow["upper"][1])
+    w.checkpoint(z, flow=(2e3, flow))
+    assert w.flow_seed()[2] is None
     w.checkpoint(z[:1], flow=(2e3, flow))  # 2 kPa is not a state of this checkpoint
     assert w.flow_seed() is None
     w.checkpoint(z)
