@@ -604,6 +604,38 @@ def _calibrations_section(archive: Path) -> str:
     return head + "\n\n" + calibration_tables(fitted)
 
 
+#: the comparison files of `make experiments` the page reads, top rung first (archive/README.md)
+EXPERIMENTS = (
+    ("experiments.h5", "the top rung `auto` picks (`fsi-knot compare-experiments`)"),
+    ("experiments_lub.h5", "lubrication/FvK/rigid (`--fidelity lubrication --membrane fvk --walls rigid`)"),
+)
+
+
+def _experiments_section(archive: Path) -> str:
+    head = (
+        "## The paper's measurements {#experiments}\n\n"
+        "Every value the paper quotes, beside the predictions of the archived comparison files of "
+        "`make experiments` ([Experiments](../experiments.md)): with the stated constants (E = 1.2 MPa, "
+        "τ = 35 µm) and with E fitted to one printed measurement, the rectifier's Q₋ (the *target*), "
+        "each cell with its estimated numerical error; a value the paper does not print is labelled "
+        "*inferred* and counts in no column."
+    )
+    present = [(name, what) for name, what in EXPERIMENTS if (archive / name).is_file()]
+    missing = [
+        f"*{what}: not generated: `{archive.name}/{name}` is not there (`make experiments` makes it, "
+        "archive/README.md says how a file is archived).*"
+        for name, what in EXPERIMENTS
+        if not (archive / name).is_file()
+    ]
+    parts = [head, *missing]
+    if present:
+        from .comparison import joined, markdown
+
+        table, files = joined([archive / name for name, _ in present])
+        parts.append(markdown(table, files, [f"`{name}`" for name, _ in present]))
+    return "\n\n".join(parts)
+
+
 def measured_page(archive: str | Path) -> str:
     """The page's markdown from the study files in the folder ``archive`` (`STUDIES`)."""
     archive = Path(archive)
@@ -619,6 +651,7 @@ def measured_page(archive: str | Path) -> str:
         _factors_section(archive, views),
         _top_rung_section(archive, views),
         _calibrations_section(archive),
+        _experiments_section(archive),
     ]
     return "\n\n".join(sections).rstrip() + "\n"
 

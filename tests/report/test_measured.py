@@ -300,3 +300,40 @@ def test_each_fitted_constant_is_shown_in_its_own_unit():
     pre, e = row_at(rows, "file", "`a.h5`"), row_at(rows, "file", "`b.h5`")
     assert (pre["unit"], pre["fitted"], pre["± printed precision"]) == ("N/m", "3", "0.1")
     assert (e["unit"], e["fitted"], e["stated"]) == ("MPa", "0.8", "1.2")
+
+
+# ---- the paper's measurements (`make experiments`, archive/experiments*.h5) ------------------------
+def test_a_prediction_of_the_papers_measurements_is_the_files(page):
+    """The rectifier's Q- and Q+ (printed -6.8 and 11.0 ml/min) in each archived comparison file's
+    stated and fitted columns are the predictions its tables store; the fitted constant's line
+    names the file's value in MPa."""
+    from fsi_knot.report.measured import EXPERIMENTS
+
+    present = [name for name, _ in EXPERIMENTS if (ARCHIVE / name).is_file()]
+    if not present:
+        pytest.skip("no archive/experiments*.h5 (make experiments)")
+    text = section(page, "experiments")
+    lines = [ln for ln in text.splitlines() if ln.startswith("|")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    for name in present:
+        with h5py.File(ARCHIVE / name, "r") as f:
+            cal = json.loads(f.attrs["calibration"])
+            for table in ("stated", "fitted"):
+                g = f[f"tables/{table}"]
+                col = header.index(g.attrs["title"])
+                for r in json.loads(g.attrs["rows"]):
+                    if r["quantity"] != "flow_rate" or r["knots"] != ["[AB]"]:
+                        continue
+                    row = next(
+                        [c.strip() for c in ln.strip("|").split("|")]
+                        for ln in lines[2:]
+                        if ln.startswith("| flow_rate | [AB] |") and f"| {r['measured']:.3g} |" in ln
+                    )
+                    assert close(row[col].split(" ± ")[0], r["predicted"], digits=3)
+        assert f"`{name}`: E fitted to rectifier_limit_minus" in text
+        assert f"{cal['value'] * 1e-6:.4g} ±" in text
+
+
+def test_no_comparison_archived_is_a_stated_line(tmp_path):
+    text = section(measured_page(tmp_path), "experiments")
+    assert text.count("not generated") == 2 and "make experiments" in text
