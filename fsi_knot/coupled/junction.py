@@ -183,6 +183,7 @@ class CoupledJunction:
         # the fluid's state (`Fluid.flow_state`) of the converged points that have one, by dp
         # (an unsteady point's: its last step, `unsteady.Transient`): where the unsteady rung starts
         self._flows: dict[float, object] = {}
+        self._unsteady: set[float] = set()  # the dp of converged points that were unsteady
         self._sign = 0.0  # flow direction of the last nonzero point (IQN history is per direction)
         self.fluid_solves = 0
         self.last_load = None  # transmural load (Function) of the last solved point
@@ -230,11 +231,13 @@ class CoupledJunction:
     #: fluid, whose state after a point is only its last unit's
     carries_flow = True
 
-    def seed(self, points, flow=None) -> None:
+    def seed(self, points, flow=None, unsteady=()) -> None:
         """Start the predictor from earlier solutions: ``points`` = [(dp, deflection dofs), ...]
         (e.g. the last converged points of a stored run, `MembraneMaps.zeta_dofs`); ``flow``: a
-        ``(dp, state)`` of `flow_seed`, the fluid's state at one of them (ignored when its dp is
-        not among them)."""
+        ``(dp, state, x)`` of `flow_seed`, the fluid's state at one of them (ignored when its dp
+        is not among them); ``unsteady``: the dp of those that were unsteady points (their
+        time-mean deflection has no steady flow to start an integration from)."""
+        self._unsteady = {float(d) for d in unsteady}
         pad = 0 if self.walls is None else self.walls.size
         self._converged = [
             (float(dp), np.asarray(z, dtype=float).copy() if len(z) != self._nz else np.concatenate([z, np.zeros(pad)]))

@@ -58,7 +58,8 @@ The point result (`junction.PointResult`) stores the time-mean ``Q``, its rms fl
 gaps) are those of the last step, and ``coupling_iterations`` counts all steps'. The start
 (`_initial_state`) is the junction's converged point nearest to ``dp`` (of the same sign), its
 deflection and its flow, recomputed by the steady rung on that deflection; the applied pressure
-then goes from that point's to ``dp`` over `UnsteadyOptions.ramp` (2 ms, smoothly). Without a
+then goes from that point's to ``dp`` over `UnsteadyOptions.ramp` (2 ms, smoothly) per `ramp_step`
+(4 kPa) of the change, at least 2 ms. Without a
 converged point: rest, and the pressure ramped up from 0.
 """
 
@@ -159,6 +160,11 @@ class UnsteadyOptions:
     # moves the quasi-static membrane in one step against the fluid's inertia (added mass), and
     # the coupling of that step, without a secant history yet, took more than 30 iterations
     ramp: float = 2e-3
+    # ... per ramp_step of the change (Pa), at least `ramp`: a 4 kPa change (24 -> 28 kPa on the
+    # conforming combined point) took its 2 ms without a retried step; 8 kPa in 2 ms (20 -> 28 kPa)
+    # and 32 kPa from rest had steps fail as the pressure neared its end (the network reversing the
+    # upper channel's drop), the flow far behind the pressure
+    ramp_step: float = 4e3
     # the channels' integrator: a coupling iteration takes one chord iteration of each channel,
     # and a step needs several coupling iterations anyway, so the Jacobian (a factorisation: 25
     # chord iterations' worth at level 0) is renewed only when the chord stops contracting; a
@@ -169,6 +175,8 @@ class UnsteadyOptions:
     def __post_init__(self):
         if self.ramp < 0:
             raise InputError(f"unsteady ramp = {self.ramp!r} s: must be >= 0")
+        if not self.ramp_step > 0:
+            raise InputError(f"unsteady ramp_step = {self.ramp_step!r} Pa: must be > 0")
         for name in (
             "dt",
             "t_max",
@@ -566,6 +574,7 @@ def integrate_unsteady(
     dev = junction.scene.device
     scale = 1e-12 * max(dev.upper.height, dev.lower.height)
     x, run.start_dp = _initial_state(junction, dp)
+    opt = dataclasses.replace(opt, ramp=opt.ramp * max(1.0, abs(dp - run.start_dp) / opt.ramp_step))
     before = f", from the {run.start_dp:g} Pa point" + before if run.start_dp else ", from rest" + before
     zetas = [(0.0, x.copy())]  # (time, deflection) of the last three steps: the predictor
     fp, its_total, status, msg = None, 0, "t_max", ""
@@ -750,8 +759,10 @@ def integrate_unsteady(
         junction._converged = junction._converged[-4:]
         kept = {d for d, _ in junction._converged}
         junction._flows = {d: f for d, f in junction._flows.items() if d in kept and d != float(dp)}
-        if snapshot is not None and out.unsteady:
-            junction._flows[float(dp)] = snapshot
+        if out.unsteady:
+            junction._unsteady.add(float(dp))
+            if snapshot is not None:
+                junction._flows[float(dp)] = snapshot
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
@@ -892,11 +903,20 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
     of the same sign nearest to ``dp`` (`CoupledJunction.seed`/its converged points), whose flow
     the steady rung recomputes on its deflection (from that point's stored flow where the junction
     kept it, `CoupledJunction.flow_seed`: else a march from rest); from an unsteady point, its
-    last step (`Transient`) as it was (the channels' states then are that point's:
-    the pressure is switched from its value to ``dp`` at t = 0); without one, rest (the pressure
-    switched on at t = 0)."""
+    last step (`Transient`) as it was, and an unsteady point without it is passed over. The
+    channels' states then are that point's: the pressure is switched from its value to ``dp`` at
+    t = 0. Without one, rest (the pressure switched on at t = 0)."""
     fluid = junction.fluid
-    pts = [(d, z) for d, z in junction._converged if d != 0 and np.sign(d) == np.sign(dp)]
+    # an unsteady point's time-mean deflection has no steady flow (the recompute fails after
+    # minutes, then the start is rest: measured on the conforming 32 kPa point resumed after the
+    # 28 kPa one): only its last step starts an integration
+    pts = [
+        (d, z)
+        for d, z in junction._converged
+        if d != 0
+        and np.sign(d) == np.sign(dp)
+        and (d not in junction._unsteady or isinstance(junction._flows.get(d), Transient))
+    ]
     if pts:
         d0, z0 = min(pts, key=lambda p: abs(abs(p[0]) - abs(dp)))
         state = junction._flows.get(d0)

@@ -349,6 +349,15 @@ class RunWriter:
             ds.attrs["drop"] = float(drop)
         g.attrs["dp"] = float(dp)
 
+    def unsteady_points(self) -> list[float]:
+        """The applied pressures [Pa] of the stored points that are unsteady (``unsteady`` = 1)."""
+        with self._open() as f:
+            g = f[self.run]
+            n = int(g.attrs.get("n_done", 0))
+            if not n or "unsteady" not in g:
+                return []
+            return [float(d) for d, u in zip(g["dp"][:n], g["unsteady"][:n]) if u]
+
     def flow_seed(self):
         """``(dp, {side: (drop, values)}, x)`` of the checkpoint's fluid state (`checkpoint`'s
         ``flow``; ``x`` None for a steady point's, an unsteady point's last step's coupled state

@@ -159,7 +159,8 @@ def run_coupled(
             seeds = w.seeds()
         n0 = comm.bcast(n0, root=0)
         flow = w.flow_seed() if root and comm.size == 1 else None  # a rank's own values: serial only
-        junction.seed(comm.bcast(seeds, root=0), flow=flow)
+        unsteady = comm.bcast(w.unsteady_points() if root else None, root=0)
+        junction.seed(comm.bcast(seeds, root=0), flow=flow, unsteady=unsteady)
         checks = _Warnings(spec.scene)
         done = 0
         for i in range(n0, len(spec.dp)):

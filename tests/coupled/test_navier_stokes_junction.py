@@ -206,3 +206,19 @@ def test_an_unsteady_points_last_step_starts_the_next_integration_as_it_was(ns0)
     ns0.seed(list(ns0._converged), flow=(dp, flows, x))  # as a resumed run seeds it
     assert isinstance(ns0._flows[5.5e3], us.Transient) and np.array_equal(ns0._flows[5.5e3].x, x)
     assert d0 == 5e3
+
+
+def test_an_unsteady_point_without_its_last_step_does_not_start_an_integration(ns0):
+    """A resumed run knows which of its seeds were unsteady points (`seed`'s ``unsteady``, from
+    the stored ``unsteady`` column): their time-mean deflection has no steady flow (the recompute
+    failed after minutes and the start fell back to rest, on the conforming 32 kPa point resumed
+    after the 28 kPa one), so the start passes over them to the nearest steady point."""
+    from fsi_knot.coupled import unsteady as us
+
+    r = ns0.solve(5e3)
+    assert r.converged
+    steady = [(d, z) for d, z in ns0._converged if d == 5e3][-1]
+    ns0.seed([steady, (6e3, steady[1] * 1.01)], unsteady=[6e3])
+    before = ns0.fluid.affine_steps
+    _, start = us._initial_state(ns0, 7e3)
+    assert start == 5e3 and ns0.fluid.affine_steps > before  # the 5 kPa flow, recomputed

@@ -114,3 +114,14 @@ def test_the_checkpoint_keeps_the_fluids_state_at_one_of_its_states(tmp_path):
     assert w.flow_seed() is None
     with h5py.File(path, "r") as f:
         assert "flow" not in f["runs/s/k12/navier-stokes_L0/checkpoint"]
+
+
+def test_the_unsteady_points_of_a_run_are_named_for_its_resume(tmp_path):
+    path = tmp_path / "r.h5"
+    create_store(path, {"study": "", "study_name": "t"})
+    w = RunWriter(path, "runs/s/k12/navier-stokes_L0")
+    w.start({"scene": "", "fidelity": "navier-stokes", "level": 0, "knot": "[12]", "n_points": 9})
+    assert w.unsteady_points() == []
+    for dp, u in ((24e3, 0), (28e3, 1), (32e3, 0), (36e3, 1)):
+        w.append({"dp": dp, "Q": 1e-7, "converged": True, "unsteady": u})
+    assert w.unsteady_points() == [28e3, 36e3]
