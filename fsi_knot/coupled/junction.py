@@ -257,6 +257,8 @@ class CoupledJunction:
         such point)."""
         from .unsteady import Transient
 
+        if not self.carries_flow:
+            return None
         for dp, _ in reversed(self._converged):
             f = self._flows.get(dp)
             if isinstance(f, Transient):
@@ -373,6 +375,10 @@ class CoupledJunction:
             from .unsteady import solve_unsteady
 
             r = solve_unsteady(self, dp, steady=r)
+            if r.converged and checkpoint is not None:
+                # its state (time-mean deflection, last step) for a resume: the checkpoint holds
+                # only the states of its failed first attempt otherwise
+                checkpoint(list(self._converged), ())
         return r
 
     def solve_steady(
@@ -532,6 +538,7 @@ class CoupledJunction:
             self._converged.append((float(dp), fp.x.copy()))
             self._converged = self._converged[-4:]
             state = self.fluid.flow_state() if self.carries_flow else None
+            self._unsteady.discard(float(dp))  # a steady point now
             kept = {d for d, _ in self._converged}
             self._flows = {d: f for d, f in self._flows.items() if d in kept and d != float(dp)}
             if state is not None:

@@ -100,14 +100,14 @@ class UnsteadyOptions:
     dt_max: float = 4e-4  # at least two steps per `probe_window`
     time_tol: float = 2e-5
     hold: int = 10
-    t_max: float = 60e-3  # the most time integrated (s)
+    t_max: float = 60e-3  # the most time integrated (s), longer by as much as a ramp exceeds `ramp`
     window: float = 15e-3  # averaging window (s)
     # stationary: over the last quiet_window or the last window after the ramp, the time mean of Q
     # is known to mean_tol (relative): the 95 % confidence half-width from the means of `batches`
     # equal batches of the window (Student's t, batches - 1 degrees of freedom) is at most mean_tol
-    # of the mean (`stationary_window`). A batch must outlast the flow's correlation: batches
-    # shorter than a period make neighbouring batch means differ by the oscillation's amplitude,
-    # which widens the interval (conservative). The conforming 28 kPa combined point fluctuates
+    # of the mean (`stationary_window`; on the shorter window half of it, for a flow whose rms is
+    # at most half of it: an irregular flow correlated over longer than a batch narrows the
+    # interval below the truth, a periodic one widens it). The conforming 28 kPa combined point fluctuates
     # irregularly by +-0.2 %: the band test below never passes, and two full windows whose means
     # agree (the test this replaced) needed 30 ms after the ramp, 57 min there
     mean_tol: float = 2e-3
@@ -115,8 +115,7 @@ class UnsteadyOptions:
     # quiet: over the last quiet_window after the ramp (longer than the longest period the flow
     # shows, 7 ms), Q stays within a band of mean_tol of its mean, and the means of the window's
     # halves differ by at most mean_tol/4 (no drift): the time mean is then known to mean_tol
-    # without two full windows (the conforming 28 kPa combined point stayed within 1.5e-3 from
-    # 3 ms on, and two windows whose means agree needed 30 ms, 35 min at its 70 s per ms)
+    # whatever the flow does inside the band
     quiet_window: float = 8e-3
     # ... and the band is at least quiet_floor: a flow whose Q moves by less (the coupling's noise
     # on a relaxation: 5e-5 on the conforming 2 kPa point) is steady, and left to the settled and
@@ -387,7 +386,9 @@ class UnsteadyFluid:
                 solver = self.inertial.solve if self.inertial is not None else network.solve
                 net = solver(dp, R["upper"], R["lower"], c["upper"], c["lower"])
                 drops = {"upper": net.dp_upper, "lower": net.dp_lower}
-                if not all(drops[side] * dp > 0 for side in SIDES):
+                if not all(
+                    -self.REVERSAL * abs(dp) < drops[side] * math.copysign(1.0, dp) < 2 * abs(dp) for side in SIDES
+                ):
                     raise FluidSolverError(f"the network reversed a channel's drop ({drops}) at dp = {dp:g} Pa")
                 flows = {side: self.channels[side].commit_step(drops[side]) for side in SIDES}
                 worse = [side for side in SIDES if not flows[side].residual <= max(r_start[side], 1e-300)]
@@ -438,6 +439,13 @@ class UnsteadyFluid:
         self.forcing = 0.1 * r if r >= self.coupling_tol else 0.0
 
     MAX_ROUNDS = 4
+    # a channel's drop may reverse by up to this fraction of the applied pressure: a decelerating
+    # flow's inertia (rho l dU/dt, kPa when the flow changes by a few % in a step) reverses the
+    # upper channel's drop while the lower one takes the applied pressure (the conforming 32 kPa
+    # point, ramped from 24 kPa: -1.3 kPa of 31.5 kPa at the ramp's end, where a test on the sign
+    # alone failed the step after halvings). Beyond it, or beyond twice the applied pressure, the
+    # drops come from a staged law of another geometry (measured up to 4.9 MPa) and fail the evaluation
+    REVERSAL = 0.25
     forcing = 1.0
     coupling_tol = 1e-6  # the deflection's tolerance (`UnsteadyOptions.tol`)
 
@@ -574,7 +582,9 @@ def integrate_unsteady(
     dev = junction.scene.device
     scale = 1e-12 * max(dev.upper.height, dev.lower.height)
     x, run.start_dp = _initial_state(junction, dp)
-    opt = dataclasses.replace(opt, ramp=opt.ramp * max(1.0, abs(dp - run.start_dp) / opt.ramp_step))
+    ramp = opt.ramp * max(1.0, abs(dp - run.start_dp) / opt.ramp_step)
+    # t_max as long beyond the ramp as beyond the shortest one
+    opt = dataclasses.replace(opt, ramp=ramp, t_max=opt.t_max + ramp - opt.ramp)
     before = f", from the {run.start_dp:g} Pa point" + before if run.start_dp else ", from rest" + before
     zetas = [(0.0, x.copy())]  # (time, deflection) of the last three steps: the predictor
     fp, its_total, status, msg = None, 0, "t_max", ""
@@ -683,7 +693,7 @@ def integrate_unsteady(
         junction.fluid = steady_fluid
         # the flow of the last step, on its geometry: where the next point's integration starts
         snapshot = None
-        if fp is not None and status in ("quiet", "stationary"):
+        if fp is not None and junction.carries_flow and status in ("quiet", "stationary", "settled", "relaxed"):
             flows = {side: (ufluid._drop[side], uc.w.x.array.copy()) for side, uc in ufluid.channels.items()}
             snapshot = Transient(fp.x.copy(), flows)
         ufluid.close()
@@ -761,8 +771,10 @@ def integrate_unsteady(
         junction._flows = {d: f for d, f in junction._flows.items() if d in kept and d != float(dp)}
         if out.unsteady:
             junction._unsteady.add(float(dp))
-            if snapshot is not None:
-                junction._flows[float(dp)] = snapshot
+        else:
+            junction._unsteady.discard(float(dp))
+        if snapshot is not None:  # settled and relaxed too: the steady rung did not converge there
+            junction._flows[float(dp)] = snapshot
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
@@ -815,7 +827,7 @@ def _probe_steady(junction, ufluid, steady_fluid, dp: float, x: np.ndarray, call
     transient's current state: its deflection (and walls) ``x`` as the predictor, each channel's
     flow as the steady Newton's start. The converged `PointResult`, or None (the junction's
     predictor points, fluid and membrane are then as before the probe)."""
-    kept = list(junction._converged)
+    kept, kept_flows = list(junction._converged), dict(junction._flows)
     saved = (ufluid.history(), junction.membrane.state())
     junction.fluid = steady_fluid
     try:
@@ -832,10 +844,13 @@ def _probe_steady(junction, ufluid, steady_fluid, dp: float, x: np.ndarray, call
         junction.fluid = ufluid
     if r is not None and r.converged:
         junction._converged = (kept + junction._converged[-1:])[-4:]
+        # the probe's point pruned the other points' flows (its own list held it alone)
+        alive = {d for d, _ in junction._converged}
+        junction._flows = {d: f for d, f in {**kept_flows, **junction._flows}.items() if d in alive}
         return r
     if r is not None:
         log.info("unsteady dp = %g Pa: the steady attempt failed (%s); integrating on", dp, r.message)
-    junction._converged = kept
+    junction._converged, junction._flows = kept, kept_flows
     ufluid.restore(saved[0])
     junction.membrane.restore(saved[1])
     return None
@@ -1008,8 +1023,9 @@ def mean_interval(t, Q, t0: float, t1: float, batches: int) -> tuple[float, floa
     """The time mean of Q over (t0, t1] and the half-width of its 95 % confidence interval by
     batch means: the window cut into ``batches`` equal batches, ``t_{0.975, b-1} s/sqrt(b)`` with
     ``s`` the standard deviation of the batch means (Student's t; the batches taken as
-    independent, so a flow correlated over longer than a batch widens the interval, a periodic
-    one by its amplitude). NaN where a batch holds no step."""
+    independent: a periodic flow whose period is longer than a batch widens the interval by its
+    amplitude, an irregular one correlated over longer than a batch narrows it below the truth).
+    NaN where a batch holds no step."""
     from scipy.stats import t as student
 
     edges = np.linspace(t0, t1, batches + 1)
@@ -1024,8 +1040,10 @@ def mean_interval(t, Q, t0: float, t1: float, batches: int) -> tuple[float, floa
 def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
     """The averaging window (s) over which the time mean of Q is known to `UnsteadyOptions.mean_tol`:
     the shorter of `quiet_window` and `window` that lies after the pressure stopped changing
-    (``t_since``: the time since, s), holds at least ``5 batches`` steps and whose mean's 95 %
-    half-width (`mean_interval`) is at most ``mean_tol`` of it; None if neither."""
+    (``t_since``: the time since, s) with a batch to spare, holds at least ``5 batches`` steps and
+    whose mean's 95 % half-width (`mean_interval`) is at most ``mean_tol`` of it at every step of
+    its last batch; the shorter window only for a flow whose rms there is at most half of
+    ``mean_tol``, its half-width at most half of it. None if neither."""
     if len(t) == 0:
         return None
     t, Q = np.asarray(t), np.asarray(Q)
@@ -1034,12 +1052,22 @@ def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | Non
         b = w / opt.batches
         if t_since < w + b or np.count_nonzero(t > t_end - w + 1e-15) < 5 * opt.batches:
             continue
+        # the shorter window (about one of the flow's longest periods) only for a flow whose rms
+        # is at most half of mean_tol, its interval at most half of it: batches of 2 ms are
+        # shorter than the correlation of an irregular flow, which narrows their interval below
+        # the truth (red noise of 3-4 ms and an rms of 2e-3 stopped up to 2 mean_tol off on it)
+        short = w < opt.window
+        tol = 0.5 * opt.mean_tol if short else opt.mean_tol
+        if short:
+            m, rms = time_mean(t, Q, t_end - w, t_end)
+            if not (math.isfinite(rms) and rms <= 0.5 * opt.mean_tol * abs(m)):
+                continue
         # at every step of the last batch (a test passed at one step only may be the phase of an
         # oscillation at which the batch means happen to agree)
         ends = np.flatnonzero(t > t_end - b + 1e-15)
         for k in ends[::-1]:
             m, half = mean_interval(t[: k + 1], Q[: k + 1], t[k] - w, t[k], opt.batches)
-            if not (math.isfinite(half) and m != 0 and half <= opt.mean_tol * abs(m)):
+            if not (math.isfinite(half) and m != 0 and half <= tol * abs(m)):
                 break
         else:
             return float(w)

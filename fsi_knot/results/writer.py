@@ -343,7 +343,8 @@ class RunWriter:
                 if ds is not None:
                     del g[side]
                 ds = g.create_dataset(side, shape=values.shape, dtype=np.float64)
-                ds.attrs["units"] = "m" if side == "x" else "m/s, Pa"  # velocity and pressure dofs together
+                # velocity and pressure dofs together; x: deflection dofs, then the walls' profiles
+                ds.attrs["units"] = "m, Pa" if side == "x" else "m/s, Pa"
                 _describe(ds)
             ds[...] = values
             ds.attrs["drop"] = float(drop)

@@ -189,7 +189,7 @@ def test_an_unsteady_points_last_step_starts_the_next_integration_as_it_was(ns0)
 
     r = ns0.solve(5e3)
     assert r.converged
-    d0, state, _ = ns0.flow_seed()
+    _, state, _ = ns0.flow_seed()
     x = ns0._converged[-1][1] * 1.01
     flows = {side: (drop, values * 1.01) for side, (drop, values) in state.items()}
     ns0._converged.append((5.5e3, ns0._converged[-1][1]))
@@ -202,10 +202,10 @@ def test_an_unsteady_points_last_step_starts_the_next_integration_as_it_was(ns0)
         assert ns0.fluid.solvers[side].state()[0] == drop
         assert np.array_equal(ns0.fluid.solvers[side].state()[1], values)
     dp, got_flows, got_x = ns0.flow_seed()
-    assert dp == 5.5e3 and np.array_equal(got_x, x) and got_flows is flows
-    ns0.seed(list(ns0._converged), flow=(dp, flows, x))  # as a resumed run seeds it
+    assert dp == 5.5e3 and np.array_equal(got_x, x)
+    assert all(np.array_equal(got_flows[side][1], flows[side][1]) for side in flows)
+    ns0.seed(list(ns0._converged), flow=(dp, got_flows, got_x))  # as a resumed run seeds it
     assert isinstance(ns0._flows[5.5e3], us.Transient) and np.array_equal(ns0._flows[5.5e3].x, x)
-    assert d0 == 5e3
 
 
 def test_an_unsteady_point_without_its_last_step_does_not_start_an_integration(ns0):

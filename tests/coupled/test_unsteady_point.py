@@ -113,13 +113,17 @@ def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_win
 def test_an_irregular_flow_stops_once_its_mean_is_known_to_mean_tol_and_not_before():
     """Q = 1 + 1e-3 (sin(2πt/4.1 ms) + 0.7 sin(2πt/6.7 ms + 1) + 0.5 sin(2πt/3.1 ms + 2)): an
     irregular flow of the periods the conforming junction shows, its band 4e-3 (twice mean_tol,
-    like the combined 28 kPa point's ±0.2 %), so never quiet. Its mean is known to mean_tol over
-    the 8 ms window: it stops as stationary 8 ms after the ramp plus a batch (2 ms), with Q within
-    mean_tol/4 of 1 (the rule this replaced, two 15 ms windows whose means agree, waited 30 ms).
-    Over random oscillations (100-400 Hz, 0.1-2 %, a second tone, noise up to half the amplitude,
-    the flow's 3-7 ms periods inside) every stopped mean is within mean_tol/2 of the true one;
-    the same signals at ten times their amplitude (a band of 2-40 %) are known to mean_tol only
-    later, or never by 80 ms, and never stop wrong by more than mean_tol."""
+    never quiet) and rms 9e-4. Its 8 ms means are not known to half of mean_tol (the shorter
+    window's test); over 15 ms it is known to mean_tol: it stops as stationary 15 ms after the
+    ramp plus a batch (3.75 ms), with Q within mean_tol/4 of 1 (the rule this replaced, two 15 ms
+    windows whose means agree, waited 30 ms). Red noise of 3 ms correlation and an rms of 2e-3
+    is the rule's known weakness: its 8 ms mean is uncertain by about mean_tol and batches shorter
+    than its correlation make their interval too narrow; at most one in five of its stopped means
+    is off by more than mean_tol, by at most 2.5 mean_tol (measured: 3 in 30, 1.3). Over random oscillations
+    (100-400 Hz, 0.1-2 %, a second tone, noise up to half the amplitude, the flow's 3-7 ms periods
+    inside) every stopped mean is within mean_tol/2 of the true one; the same signals at ten times
+    their amplitude (a band of 2-40 %) are known to mean_tol only later, or never by 80 ms, and
+    never stop wrong by more than mean_tol."""
     opt = us.UnsteadyOptions()
     t = np.arange(1, 801) * 1e-4
     Q = 1 + 1e-3 * (
@@ -130,9 +134,25 @@ def test_an_irregular_flow_stops_once_its_mean_is_known_to_mean_tol_and_not_befo
     assert 3.5e-3 < Q.max() - Q.min() < 4.5e-3
     status, when = stop_time(t, Q, opt)
     assert status == "stationary"
-    assert when == pytest.approx(opt.ramp + opt.quiet_window + opt.quiet_window / opt.batches, abs=2e-4)
+    assert when == pytest.approx(opt.ramp + opt.window + opt.window / opt.batches, abs=2e-4)
     k = int(round(when / 1e-4))
-    assert us.time_mean(t[:k], Q[:k], when - opt.quiet_window, when)[0] == pytest.approx(1.0, abs=opt.mean_tol / 4)
+    assert us.stationary_window(t[:k], Q[:k], when - opt.ramp, opt) == opt.window
+    assert us.time_mean(t[:k], Q[:k], when - opt.window, when)[0] == pytest.approx(1.0, abs=opt.mean_tol / 4)
+    rng = np.random.default_rng(4)
+    a = math.exp(-1e-4 / 3e-3)
+    errors = []
+    for _ in range(20):
+        x = np.zeros(t.size)
+        x[0] = 2e-3 * rng.standard_normal()
+        for i in range(1, t.size):
+            x[i] = a * x[i - 1] + 2e-3 * math.sqrt(1 - a * a) * rng.standard_normal()
+        for k in range(1, t.size + 1):
+            w = us.stationary_window(t[:k], 1 + x[:k], t[k - 1] - opt.ramp, opt)
+            if w is not None:
+                errors.append(abs(us.time_mean(t[:k], 1 + x[:k], t[k - 1] - w, t[k - 1])[0] - 1))
+                break
+    errors = np.array(errors)
+    assert len(errors) >= 15 and np.mean(errors > opt.mean_tol) <= 0.2 and errors.max() <= 2.5 * opt.mean_tol
     rng = np.random.default_rng(1)
     worst, stopped = {1.0: 0.0, 10.0: 0.0}, {1.0: 0, 10.0: 0}
     for _ in range(20):
