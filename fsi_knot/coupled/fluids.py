@@ -441,9 +441,8 @@ class NavierStokesFluid(StokesFluid):
         """Each channel's state, ``{side: (Δp, velocity-pressure dof values)}`` (`state`): the start
         of a later response on the same geometry (the unsteady rung's start from a converged point,
         which would otherwise march to that point's flow from rest: 4-18 min on the conforming
-        24 kPa point at level 0). None on more than one process (the values are each rank's own)."""
-        if self.comm.size > 1:
-            return None
+        24 kPa point at level 0). On several processes the values are each rank's own: valid in
+        memory, not in a file (a study's checkpoint keeps them on one process only)."""
         return {side: cs.state() for side, cs in self.solvers.items()}
 
     def set_flow_state(self, state: dict) -> None:

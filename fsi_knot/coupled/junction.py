@@ -253,8 +253,8 @@ class CoupledJunction:
     def flow_seed(self):
         """``(dp, state, x)``: the fluid's state (`Fluid.flow_state`) at the last converged point
         that has one, ``x`` None for a steady point's, the coupled state of its last step for an
-        unsteady point's (`unsteady.Transient`); or None (a linear fluid, several processes, no
-        such point)."""
+        unsteady point's (`unsteady.Transient`); or None (a linear fluid, a knot, no such point).
+        On several processes the state is each rank's own."""
         from .unsteady import Transient
 
         if not self.carries_flow:
