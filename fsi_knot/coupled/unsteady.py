@@ -386,9 +386,7 @@ class UnsteadyFluid:
                 solver = self.inertial.solve if self.inertial is not None else network.solve
                 net = solver(dp, R["upper"], R["lower"], c["upper"], c["lower"])
                 drops = {"upper": net.dp_upper, "lower": net.dp_lower}
-                if not all(
-                    -self.REVERSAL * abs(dp) < drops[side] * math.copysign(1.0, dp) < 2 * abs(dp) for side in SIDES
-                ):
+                if not all(drops[side] * dp > 0 for side in SIDES):
                     raise FluidSolverError(f"the network reversed a channel's drop ({drops}) at dp = {dp:g} Pa")
                 flows = {side: self.channels[side].commit_step(drops[side]) for side in SIDES}
                 worse = [side for side in SIDES if not flows[side].residual <= max(r_start[side], 1e-300)]
@@ -439,13 +437,12 @@ class UnsteadyFluid:
         self.forcing = 0.1 * r if r >= self.coupling_tol else 0.0
 
     MAX_ROUNDS = 4
-    # a channel's drop may reverse by up to this fraction of the applied pressure: a decelerating
-    # flow's inertia (rho l dU/dt, kPa when the flow changes by a few % in a step) reverses the
-    # upper channel's drop while the lower one takes the applied pressure (the conforming 32 kPa
-    # point, ramped from 24 kPa: -1.3 kPa of 31.5 kPa at the ramp's end, where a test on the sign
-    # alone failed the step after halvings). Beyond it, or beyond twice the applied pressure, the
-    # drops come from a staged law of another geometry (measured up to 4.9 MPa) and fail the evaluation
-    REVERSAL = 0.25
+    # a network solution that reverses a channel's drop fails the evaluation: the channel's ports
+    # follow the drop's sign (its inflow port and backflow term; `commit_step` keeps the staged
+    # sign), so a decelerating flow whose inertia reverses the upper channel's drop is outside the
+    # model. The conforming 32 kPa combined point fails so near its ramp's end (-1.3 kPa of 31.5 kPa
+    # in the upper channel, ramped from 24 kPa; from rest at 1.6 ms): ports set by the flow's
+    # direction are the method change it needs (docs/models/unsteady.md, "Where it fails")
     forcing = 1.0
     coupling_tol = 1e-6  # the deflection's tolerance (`UnsteadyOptions.tol`)
 
@@ -988,9 +985,8 @@ def quiet_band(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
     inside = Q[t > t_end - w + 1e-15]
     if inside.size < 10:
         return None
-    steps = np.diff(inside)
-    if np.all(steps >= 0) or np.all(steps <= 0):
-        return None  # a monotone relaxation is not a fluctuation: settled and relaxed take it
+    if turns(inside) < 3:
+        return None  # a relaxation (with an overshoot or two) is not a fluctuation: settled and relaxed take it
     m, _ = time_mean(t, Q, t_end - w, t_end)
     a, _ = time_mean(t, Q, t_end - w, t_end - w / 2)
     b, _ = time_mean(t, Q, t_end - w / 2, t_end)
@@ -999,6 +995,14 @@ def quiet_band(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
     if abs(b - a) > 0.25 * opt.mean_tol * abs(m):
         return None
     return float((inside.max() - inside.min()) / abs(m))
+
+
+def turns(y) -> int:
+    """How often the series ``y`` changes its sense (sign changes of its steps, flat steps
+    skipped): 0 for a monotone relaxation, 1-2 for one that overshoots, many for a fluctuation."""
+    d = np.sign(np.diff(np.asarray(y, dtype=float)))
+    d = d[d != 0]
+    return int(np.count_nonzero(d[1:] != d[:-1]))
 
 
 def _stop(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
@@ -1028,13 +1032,18 @@ def mean_interval(t, Q, t0: float, t1: float, batches: int) -> tuple[float, floa
     NaN where a batch holds no step."""
     from scipy.stats import t as student
 
-    edges = np.linspace(t0, t1, batches + 1)
-    means = np.array([time_mean(t, Q, a, b)[0] for a, b in zip(edges[:-1], edges[1:])])
+    means = batch_means(t, Q, t0, t1, batches)
     m = time_mean(t, Q, t0, t1)[0]
     if not np.all(np.isfinite(means)) or not math.isfinite(m):
         return math.nan, math.nan
     s = float(np.std(means, ddof=1))
     return m, float(student.ppf(0.975, batches - 1) * s / math.sqrt(batches))
+
+
+def batch_means(t, Q, t0: float, t1: float, batches: int) -> np.ndarray:
+    """The time means of Q over ``batches`` equal batches of (t0, t1] (`time_mean`)."""
+    edges = np.linspace(t0, t1, batches + 1)
+    return np.array([time_mean(t, Q, a, b)[0] for a, b in zip(edges[:-1], edges[1:])])
 
 
 def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | None:
@@ -1050,7 +1059,15 @@ def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | Non
     t_end = t[-1]
     for w in sorted({opt.quiet_window, opt.window}):
         b = w / opt.batches
-        if t_since < w + b or np.count_nonzero(t > t_end - w + 1e-15) < 5 * opt.batches:
+        inside = Q[t > t_end - w + 1e-15]
+        if t_since < w + b or inside.size < 5 * opt.batches:
+            continue
+        # a flow that fluctuates: one that changes its sense fewer than three times (a relaxation,
+        # with an overshoot or two), or moves by less than quiet_floor, is left to the settled
+        # and relaxed tests, which give its steady value (with them off, a relaxing 2 kPa point
+        # stopped here as "unsteady")
+        m0 = abs(float(np.mean(inside)))
+        if turns(inside) < 3 or inside.max() - inside.min() < opt.quiet_floor * m0:
             continue
         # the shorter window (about one of the flow's longest periods) only for a flow whose rms
         # is at most half of mean_tol, its interval at most half of it: batches of 2 ms are
@@ -1070,5 +1087,11 @@ def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | Non
             if not (math.isfinite(half) and m != 0 and half <= tol * abs(m)):
                 break
         else:
-            return float(w)
+            # no drift now: batch means that move in one sense by more than the half-width are a
+            # relaxation's lag, not a fluctuation's scatter (tested at this step only: at every
+            # one, some phase of an oscillation whose period is near a batch would stop it for good)
+            m, half = mean_interval(t, Q, t_end - w, t_end, opt.batches)
+            d = np.diff(batch_means(t, Q, t_end - w, t_end, opt.batches))
+            if not ((np.all(d > 0) or np.all(d < 0)) and abs(float(np.sum(d))) > half):
+                return float(w)
     return None

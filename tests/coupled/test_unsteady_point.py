@@ -78,6 +78,12 @@ def test_stopping_rule_tells_stationary_settled_relaxed_and_drifting_signals_apa
         assert us.relaxed_limit(t[:k], relax[:k], opt) == pytest.approx(1.0, abs=2e-5)
     status, _ = stop_time(t, 1.0 + t + osc, opt)
     assert status == ""
+    # with the relaxation tests off, a relaxation is not "stationary" either, though its window
+    # means agree to mean_tol long before it settles (the slow settle test below stopped so),
+    # nor one that overshoots once (its batch means then drift in one sense)
+    off = us.UnsteadyOptions(relax_tol=1e-15, probe_tol=1e-15)
+    for relax in (1.0 - 0.2 * np.exp(-t / 4e-3), 1.0 - 0.2 * np.exp(-t / 4e-3) * np.cos(2 * np.pi * t / 40e-3)):
+        assert stop_time(t, relax, off)[0] in ("", "settled")
 
 
 def test_a_flow_that_stays_inside_a_band_of_mean_tol_stops_as_quiet_with_its_window_mean():
