@@ -57,6 +57,20 @@ def _is_gmsh(exc: ImportError) -> bool:
 _NEGATIVE = re.compile(r"^-\.?\d")
 
 
+def _abort_if_parallel() -> None:
+    """An unexpected error on one rank of an MPI run: print it and abort every rank. The others
+    would wait in a collective call for ever (a study whose rank 0 failed kept both ranks of
+    ``mpirun -n 2`` busy for an hour); the points already stored are kept."""
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is None or mpi.COMM_WORLD.size == 1:
+        return
+    import traceback
+
+    traceback.print_exc()
+    sys.stderr.flush()
+    mpi.COMM_WORLD.Abort(1)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     # negative quantities with units ("-10kPa") are values, not options: argparse only knows bare
@@ -96,3 +110,6 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `fsi-knot knots 4 | head`
         sys.stderr.close()
         return 0
+    except Exception:
+        _abort_if_parallel()
+        raise
