@@ -25,6 +25,36 @@ def paper_scene(shape: str = "conforming", membrane: Membrane | None = None, **n
     return sc.replace(numerics=dataclasses.replace(Numerics(), **numerics)) if numerics else sc
 
 
+def run_under_mpirun(script, timeout: float, ranks: int = 2, path=()):
+    """Run the Python file ``script`` under ``mpirun -n ranks --oversubscribe`` (as root, the
+    repository, tests/ and the folders ``path`` importable, from the repository's root); the
+    `subprocess.run` result (``subprocess.TimeoutExpired`` after ``timeout`` seconds). Skips the
+    test without mpirun."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    mpirun = shutil.which("mpirun")
+    if mpirun is None:
+        pytest.skip("mpirun not found")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(
+        os.environ,
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+        PYTHONPATH=os.pathsep.join([str(root), str(root / "tests"), *map(str, path), os.environ.get("PYTHONPATH", "")]),
+    )
+    return subprocess.run(
+        [mpirun, "-n", str(ranks), "--oversubscribe", sys.executable, str(script)],
+        cwd=root,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
 def run_study_serial_and_mpi(study, tmp_path, ranks: int = 2):
     """Run the study file ``study`` once serially (in process) and once under ``mpirun -n ranks``
     (``fsi-knot study``); returns the two output paths (serial, parallel). Fails the test if the

@@ -6,15 +6,10 @@ raises on rank 0 while rank 1 waits at a barrier must end, with a nonzero status
 printed, within the timeout (before the fix it never ended).
 """
 
-import os
-import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from conftest import run_under_mpirun
 
 SCRIPT = """
 import sys
@@ -40,26 +35,10 @@ sys.exit(cli.main(["scenes"]))
 
 
 def test_an_error_on_one_rank_aborts_the_mpi_run(tmp_path):
-    mpirun = shutil.which("mpirun")
-    if mpirun is None:
-        pytest.skip("mpirun not found")
     script = tmp_path / "boom.py"
     script.write_text(SCRIPT)
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-    )
     try:
-        run = subprocess.run(
-            [mpirun, "-n", "2", "--oversubscribe", sys.executable, str(script)],
-            cwd=ROOT,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
+        run = run_under_mpirun(script, timeout=60)
     except subprocess.TimeoutExpired:
         pytest.fail("the other rank kept waiting: the run did not end within 60 s")
     assert run.returncode != 0

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_under_mpirun
 
 pytestmark = pytest.mark.fem
 
@@ -23,8 +20,6 @@ from mpi4py import MPI  # noqa: E402
 from fsi_knot.fem import mesh as fm  # noqa: E402
 from geometry import crossing as gc  # noqa: E402
 from geometry import footprint as gf  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def integral(msh, measure) -> float:
@@ -201,24 +196,8 @@ MPI_SCRIPT = textwrap.dedent("""
 
 @pytest.mark.slow
 def test_loader_under_mpirun(tmp_path):
-    mpirun = shutil.which("mpirun")
-    if mpirun is None:
-        pytest.skip("mpirun not found")
     script = tmp_path / "mpi_loader.py"
     script.write_text(MPI_SCRIPT)
-    env = dict(
-        os.environ,
-        OMPI_ALLOW_RUN_AS_ROOT="1",
-        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-        PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]),
-    )
-    run = subprocess.run(
-        [mpirun, "-n", "2", "--oversubscribe", sys.executable, str(script)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    run = run_under_mpirun(script, timeout=300, path=[Path(__file__).parent])  # the script imports test_mesh
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout.count("OK") == 2
