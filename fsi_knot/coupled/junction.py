@@ -250,6 +250,20 @@ class CoupledJunction:
             dp, state, x = flow
             self._flows[float(dp)] = state if x is None else Transient(np.asarray(x, dtype=float).copy(), state)
 
+    def _record_flow(self, dp: float, state, unsteady: bool) -> None:
+        """After the point ``dp`` joined the converged points: keep the flows of those points only,
+        ``state`` (a `Fluid.flow_state`, an `unsteady.Transient` or None) as this point's, and
+        whether it was unsteady."""
+        dp = float(dp)
+        kept = {d for d, _ in self._converged}
+        self._flows = {d: f for d, f in self._flows.items() if d in kept and d != dp}
+        if state is not None:
+            self._flows[dp] = state
+        if unsteady:
+            self._unsteady.add(dp)
+        else:
+            self._unsteady.discard(dp)
+
     def flow_seed(self):
         """``(dp, state, x)``: the fluid's state (`Fluid.flow_state`) at the last converged point
         that has one, ``x`` None for a steady point's, the coupled state of its last step for an
@@ -537,12 +551,7 @@ class CoupledJunction:
         if out.converged:
             self._converged.append((float(dp), fp.x.copy()))
             self._converged = self._converged[-4:]
-            state = self.fluid.flow_state() if self.carries_flow else None
-            self._unsteady.discard(float(dp))  # a steady point now
-            kept = {d for d, _ in self._converged}
-            self._flows = {d: f for d, f in self._flows.items() if d in kept and d != float(dp)}
-            if state is not None:
-                self._flows[float(dp)] = state
+            self._record_flow(dp, self.fluid.flow_state() if self.carries_flow else None, unsteady=False)
             if checkpoint is not None:
                 checkpoint(list(self._converged))
         else:

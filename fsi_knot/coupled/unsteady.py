@@ -727,7 +727,7 @@ def integrate_unsteady(
             f"{abs(limit / run.Q[-1] - 1):.1e} beyond the last step's (the steady rung did not converge there){before}"
         )
     elif status == "quiet":
-        w = opt.quiet_window
+        w = span = opt.quiet_window
         out.Q, out.Q_rms = time_mean(run.t, run.Q, t_end - w, t_end)
         out.frequency = dominant_frequency(run.t, run.Q, t_end - w, t_end)
         out.unsteady, out.converged = True, True
@@ -740,7 +740,7 @@ def integrate_unsteady(
         )
     else:
         w = stationary_window(run.t, run.Q, t_end - opt.ramp, opt) if status == "stationary" else None
-        w = opt.window if w is None else w
+        w = span = opt.window if w is None else w
         m, half = mean_interval(run.t, run.Q, t_end - w, t_end, opt.batches)
         out.Q, out.Q_rms = time_mean(run.t, run.Q, t_end - w, t_end)
         out.frequency = dominant_frequency(run.t, run.Q, t_end - w, t_end)
@@ -755,23 +755,12 @@ def integrate_unsteady(
         )
     if status == "steady":
         pass  # the steady solve recorded its point for the predictor
-    elif out.converged:  # the predictor of later points: the last window's mean deflection
-        span = (
-            opt.quiet_window
-            if status == "quiet"
-            else (stationary_window(run.t, run.Q, t_end - opt.ramp, opt) or opt.window)
-        )
+    elif out.converged:  # the predictor of later points: the averaging window's mean deflection
         mean_zeta = np.mean([z for tt, z in recent if tt > t_end - span], axis=0) if out.unsteady else zetas[0][1]
         junction._converged.append((float(dp), np.asarray(mean_zeta).copy()))
         junction._converged = junction._converged[-4:]
-        kept = {d for d, _ in junction._converged}
-        junction._flows = {d: f for d, f in junction._flows.items() if d in kept and d != float(dp)}
-        if out.unsteady:
-            junction._unsteady.add(float(dp))
-        else:
-            junction._unsteady.discard(float(dp))
-        if snapshot is not None:  # settled and relaxed too: the steady rung did not converge there
-            junction._flows[float(dp)] = snapshot
+        # the last step, settled and relaxed points' too: the steady rung did not converge there
+        junction._record_flow(dp, snapshot, out.unsteady)
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
@@ -1082,15 +1071,17 @@ def stationary_window(t, Q, t_since: float, opt: UnsteadyOptions) -> float | Non
         # at every step of the last batch (a test passed at one step only may be the phase of an
         # oscillation at which the batch means happen to agree)
         ends = np.flatnonzero(t > t_end - b + 1e-15)
+        half_now = None  # the last step's half-width
         for k in ends[::-1]:
             m, half = mean_interval(t[: k + 1], Q[: k + 1], t[k] - w, t[k], opt.batches)
+            half_now = half if half_now is None else half_now
             if not (math.isfinite(half) and m != 0 and half <= tol * abs(m)):
                 break
         else:
             # no drift now: batch means that move in one sense by more than the half-width are a
             # relaxation's lag, not a fluctuation's scatter (tested at this step only: at every
             # one, some phase of an oscillation whose period is near a batch would stop it for good)
-            m, half = mean_interval(t, Q, t_end - w, t_end, opt.batches)
+            half = half_now
             d = np.diff(batch_means(t, Q, t_end - w, t_end, opt.batches))
             if not ((np.all(d > 0) or np.all(d < 0)) and abs(float(np.sum(d))) > half):
                 return float(w)
