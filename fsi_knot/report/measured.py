@@ -616,7 +616,8 @@ def _experiments_section(archive: Path) -> str:
         "## The paper's measurements {#experiments}\n\n"
         "Every value the paper quotes, beside the predictions of the archived comparison files of "
         "`make experiments` ([Experiments](../experiments.md)): with the paper's stated constants (each "
-        "file's line below gives its stated and fitted E) and with E fitted to one printed measurement, the rectifier's Q₋ (the *target*), "
+        "file's line below gives its stated and fitted E) and with E fitted to one printed measurement, "
+        "the rectifier's Q₋ (the *target*), "
         "each cell with its estimated numerical error; a value the paper does not print is labelled "
         "*inferred* and counts in no column."
     )
