@@ -378,7 +378,11 @@ class UnsteadyFluid:
         for _ in range(self.MAX_ROUNDS):
             for attempt in range(2):
                 saved = {side: uc.state() for side, uc in self.channels.items()}
-                drops0 = {side: math.copysign(max(abs(self._drop[side]), 1e-3), dp) for side in SIDES}
+                # each channel staged at its own drop (which inertia may have turned against dp)
+                drops0 = {
+                    side: self._drop[side] if abs(self._drop[side]) >= 1e-3 else math.copysign(1e-3, dp)
+                    for side in SIDES
+                }
                 laws = {side: self._stage(side, drops0[side], saved[side]) for side in SIDES}
                 r_start = {side: self.channels[side].staged_residual for side in SIDES}
                 R = {side: 1.0 / laws[side][1] for side in SIDES}
@@ -386,8 +390,6 @@ class UnsteadyFluid:
                 solver = self.inertial.solve if self.inertial is not None else network.solve
                 net = solver(dp, R["upper"], R["lower"], c["upper"], c["lower"])
                 drops = {"upper": net.dp_upper, "lower": net.dp_lower}
-                if not all(drops[side] * dp > 0 for side in SIDES):
-                    raise FluidSolverError(f"the network reversed a channel's drop ({drops}) at dp = {dp:g} Pa")
                 flows = {side: self.channels[side].commit_step(drops[side]) for side in SIDES}
                 worse = [side for side in SIDES if not flows[side].residual <= max(r_start[side], 1e-300)]
                 if not worse or attempt == 1:
@@ -437,12 +439,9 @@ class UnsteadyFluid:
         self.forcing = 0.1 * r if r >= self.coupling_tol else 0.0
 
     MAX_ROUNDS = 4
-    # a network solution that reverses a channel's drop fails the evaluation: the channel's ports
-    # follow the drop's sign (its inflow port and backflow term; `commit_step` keeps the staged
-    # sign), so a decelerating flow whose inertia reverses the upper channel's drop is outside the
-    # model. The conforming 32 kPa combined point fails so near its ramp's end (-1.3 kPa of 31.5 kPa
-    # in the upper channel, ramped from 24 kPa; from rest at 1.6 ms): ports set by the flow's
-    # direction are the method change it needs (docs/models/unsteady.md, "Where it fails")
+    # a channel's drop may turn against dp (a decelerating flow's inertia: -1.3 kPa in the upper
+    # channel of the conforming 32 kPa point near its ramp's end, against 31.5 kPa applied); its
+    # ports follow the flow's direction over a step, not the drop's sign (`UnsteadyChannel`)
     forcing = 1.0
     coupling_tol = 1e-6  # the deflection's tolerance (`UnsteadyOptions.tol`)
 

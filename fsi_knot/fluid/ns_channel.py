@@ -386,9 +386,15 @@ class NSChannel:
             self.port_profiles[sign] = (dofs, self.w.x.array[dofs].copy())
         self.w.x.array[:] = 0.0
 
+    def _port_side(self, dp: float) -> int:
+        """The upstream port (+1 the inlet, -1 the outlet) of the flow at the drop ``dp``: the
+        inlet for ``dp >= 0`` (a steady flow goes down its drop). The time integrator sets it by
+        the flow's own direction instead (`ns_unsteady.UnsteadyChannel`)."""
+        return 1 if dp >= 0 else -1
+
     def _constrain(self, dp: float) -> None:
-        """Constrain the upstream port of the flow direction of ``dp`` (developed inlet)."""
-        side = 1 if dp >= 0 else -1
+        """Constrain the upstream port of the flow at the drop ``dp`` (developed inlet)."""
+        side = self._port_side(dp)
         if self.port_profiles and side != self._upstream:
             self._newton.set_mode(*self.port_profiles[side])
             self._newton.project()
@@ -450,7 +456,7 @@ class NSChannel:
     # ---- state --------------------------------------------------------------------------------------
     def _set_dp(self, dp: float) -> None:
         self._p_in.value = dp
-        down = 1 if dp >= 0 else 0  # the downstream port: the outlet for dp >= 0, else the inlet
+        down = 1 if self._port_side(dp) > 0 else 0  # the downstream port (1 the outlet, 0 the inlet)
         self._beta[down].value = self.opt.backflow
         self._beta[1 - down].value = 0.0
 
@@ -574,7 +580,7 @@ class NSChannel:
         is exactly ``Q0 + S (dp - dp0)``: returns ``(Q0, S)`` (m^3/s, m^3/(s Pa)). One
         factorisation and two solves with it; `commit_step` takes the step at the drop a network
         chose, which makes it one Newton step of the channel and the network together. ``dp0``
-        must not be 0, and the drops of a staged step keep its sign (one inflow port). ``scale``
+        must not be 0, and the drops of a staged step keep its upstream port (`_port_side`). ``scale``
         False: the state as it is (a time step's iterate, whose inertia does not scale with Δp)."""
         dp0 = float(dp0)
         if dp0 == 0.0:
@@ -602,16 +608,16 @@ class NSChannel:
         return float(q.dot(nt.x)), float(-q.dot(sv))
 
     def commit_step(self, dp: float) -> NSFlow:
-        """Take the staged step (`stage_step`) at the pressure drop ``dp`` (Pa, the sign of the
-        staged one). The result's ``residual`` is that of the new state at ``dp``; a step that
-        made the residual worse is the caller's to undo (compare it with `staged_residual`, read
-        before the commit)."""
+        """Take the staged step (`stage_step`) at the pressure drop ``dp`` (Pa, with the upstream
+        port of the staged one: its sign, for the steady channel). The result's ``residual`` is
+        that of the new state at ``dp``; a step that made the residual worse is the caller's to
+        undo (compare it with `staged_residual`, read before the commit)."""
         t0 = time.perf_counter()
         if self._staged is None:
             raise RuntimeError("commit_step without stage_step")
         dp, (dp0, _) = float(dp), self._staged
-        if dp * dp0 <= 0.0:
-            raise ValueError(f"commit_step: dp = {dp:g} Pa has not the sign of the staged {dp0:g} Pa")
+        if self._port_side(dp) != self._port_side(dp0):
+            raise ValueError(f"commit_step: dp = {dp:g} Pa changes the upstream port (sign) of the staged {dp0:g} Pa")
         nt = self._newton
         nt.x.axpy(-(dp - dp0), self._affine[2])
         nt.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)

@@ -22,13 +22,17 @@ inertia of a backward-differentiation step (`forms.bdf_inertia`):
   moved before (`set_displacement`, at any time within the step: the mesh velocity follows).
 * **Ports** as in the steady channel: ``p_in = Δp(t)``, ``p_out = 0``, and the developed inlet
   keeps the upstream port's velocity a multiple of its Stokes profile (quasi-developed inflow).
+  The upstream port is that of the flow's direction at the step's start (the sign of the
+  outlet flux of the last step; the drop's sign only from rest), held over the step: a
+  decelerating flow may have a drop against its direction (its inertia), and its inflow stays
+  developed where it comes in. The backflow term acts on the other port.
   That is exact for the mean flow and for slow changes; an oscillation of the port flow has the
   Stokes profile only where its Womersley number ``(h/2) sqrt(ω/ν)`` (`womersley_number`) is
   small, and on the junction's channels at 150-300 Hz it is 4.0-5.7 (conforming, h0 = 250 µm)
   and 1.9-2.7 (rectangular): the fluctuating part of the inflow is then flatter than the
   constraint lets it be (a port assumption, like the developed outflow). The start-up test uses
-  do-nothing ports, whose transient profile is not the Stokes one. The backflow term acts on the
-  downstream port. A velocity inlet (``inflow``) serves the benchmark (DFG 2D-2).
+  do-nothing ports, whose transient profile is not the Stokes one. A velocity inlet
+  (``inflow``) serves the benchmark (DFG 2D-2).
 * **Newton per step** from a predictor (linear extrapolation of the last two steps), to
   ``max(rtol, step_rtol x the step's first residual)`` (relative to ``|F(0)|``, as the steady
   residual), at most ``max_it`` iterations. The factors (`NSOptions.factors`, default "kept"
@@ -173,6 +177,9 @@ class UnsteadyChannel(NSChannel):
         self.start()
 
     _flow_scalars = ("Q_in", "Q_out")
+    # the upstream port of the step in progress (+1/-1; None: the drop's sign) and |Δp| at its
+    # start (the floor of its residual scale); class defaults, for the base constructor's solve
+    _flow_side, _dp_start = None, 0.0
 
     def _extra_terms(self, u, v):
         """The BDF inertia and the ALE convective velocity ``u - w_mesh`` (all zero at first)."""
@@ -191,6 +198,7 @@ class UnsteadyChannel(NSChannel):
         self._w_hist[1].x.array[:] = self.w.x.array
         self._x_hist = [self.mesh.geometry.x[:, : self._gdim].copy(), None]
         self._dt_prev, self._dt, self._r_start = None, None, None
+        self._flow_side, self._dp_start = None, 0.0
         self.t, self.steps = float(t), 0
         if dp is not None:
             self._dp = float(dp)
@@ -236,6 +244,9 @@ class UnsteadyChannel(NSChannel):
         prev = self._dt_prev if self.topt.order == 2 else None
         self._set_coefficients(*forms.bdf_coefficients(dt, prev))
         self._dt, self._r_start = dt, None
+        Q = self.fluxes()[1]  # the state is w^n: its flow's direction sets the ports of the step
+        self._flow_side = (1 if Q > 0 else -1) if Q != 0.0 else None
+        self._dp_start = abs(self._dp)
         w_n, w_nm1 = (h.x.array for h in self._w_hist)
         if self.topt.extrapolate and self._dt_prev is not None:
             self.w.x.array[:] = w_n + (dt / self._dt_prev) * (w_n - w_nm1)
@@ -279,6 +290,19 @@ class UnsteadyChannel(NSChannel):
         self.t += self._dt
         self.steps += 1
         self._dt_prev, self._dt, self._r_start = self._dt, None, None
+        self._flow_side, self._dp_start = None, 0.0
+
+    def _port_side(self, dp: float) -> int:
+        """The upstream port of the step in progress: that of the flow's direction at its start
+        (module docstring, "Ports"), whatever the drop's sign; the drop's sign between steps and
+        from rest."""
+        return self._flow_side if self._flow_side is not None else super()._port_side(dp)
+
+    def _scale(self, dp: float) -> float:
+        """As `NSChannel._scale`, the drop no less than a quarter of the step's starting one: a
+        drop passing through 0 within a step (a decelerating flow) leaves the unit of its
+        relative residuals finite."""
+        return super()._scale(math.copysign(max(abs(dp), 0.25 * self._dp_start), dp))
 
     def _need_step(self, name: str) -> None:
         if self._dt is None:
@@ -473,6 +497,7 @@ class UnsteadyChannel(NSChannel):
             h.x.array[:] = v
         self._x_hist = [None if x is None else x.copy() for x in xs]
         self._dt, self._r_start = None, None
+        self._flow_side, self._dp_start = None, 0.0
 
     def residual_scale(self, dp: float) -> float:
         """``|F(0)|`` of the drop ``dp`` (the unit of every relative residual here)."""

@@ -7,6 +7,8 @@
 * The geometric conservation law: a uniform flow stays uniform on a moving mesh.
 * At a constant pressure drop the integrator settles on the steady solution of
   `ChannelNavierStokes.solve`.
+* A decelerating flow whose drop is reversed keeps its ports by the flow's direction: against
+  the series solution while the flow still goes forward and after it turns.
 * The chord iteration (the Jacobian of an earlier iteration) gives the steps of Newton's method
   to the step tolerance.
 * DFG 2D-2 (Schäfer & Turek 1996, Re = 100): Strouhal number, maximum drag and lift inside the
@@ -24,7 +26,7 @@ pytestmark = pytest.mark.fem
 from fsi_knot.fem.compat import MPI, dolfinx, mesh_from_arrays
 from fsi_knot.fluid import forms
 from fsi_knot.fluid.navier_stokes import ChannelNavierStokes
-from fsi_knot.fluid.ns_channel import NSOptions
+from fsi_knot.fluid.ns_channel import NSChannel, NSOptions
 from fsi_knot.fluid.ns_unsteady import NSTimeOptions, UnsteadyChannel
 from geometry import benchmarks as gb
 
@@ -186,6 +188,55 @@ def test_constant_drop_settles_on_the_steady_solution():
     assert s.Q_in == pytest.approx(s.Q_out, rel=1e-10)
     for c in (steady, ch):
         c.destroy()
+
+
+def reversal(tm, inlet: str, ports_by_drop: bool = False, dt: float = 0.005, steps: int = 30):
+    """Steady plane Poiseuille flow (Q = 10, Re ~ 10) whose drop of 120 is reversed at t = 0:
+    rows of (upstream side of the step's start flow, downstream port's backflow factor, the
+    constrained port, t, Q_out, series Q). ``ports_by_drop``: the ports follow the drop's sign
+    (the steady channel's rule) instead of the flow's direction."""
+    mesh, ft = dolfinx_mesh(tm)
+    ch = UnsteadyChannel(mesh, ft, gb.INLET, gb.OUTLET, [gb.WALL], 1.0, 1.0, NSOptions(inlet=inlet, backflow=1.0))
+    if ports_by_drop:
+        ch._port_side = lambda dp: NSChannel._port_side(ch, dp)
+    u = ch.w.sub(0).collapse()
+    u.interpolate(lambda x: np.stack([60.0 * x[1] * (1 - x[1]), 0 * x[0]]))
+    _, dofs = ch.W.sub(0).collapse()
+    ch.w.x.array[dofs] = u.x.array
+    ch.start(dp=120.0)
+    rows = []
+    for _ in range(steps):
+        side = 1 if ch.fluxes()[1] > 0 else -1
+        s = ch.step(-120.0, dt)
+        assert s.converged
+        beta = float(ch._beta[1 if side > 0 else 0].value)
+        # by linearity: the steady flow plus the start-up under twice the reversed drop
+        rows.append((side, beta, ch._upstream, s.t, s.Q_out, 10.0 - 2 * startup_flux(s.t, 120.0, 1, 1, 1, 1)))
+    ch.destroy()
+    return np.array(rows)
+
+
+def test_a_reversed_drop_keeps_the_ports_of_the_flow_direction(straight):
+    """A steady flow whose drop is reversed decelerates, turns at t = 0.069 H²/nu and runs back.
+    In a straight channel its profile stays unidirectional (no convection), so the flux is the
+    series solution at any Re, with do-nothing ports, and the backflow term must vanish: it is
+    put on the downstream port of the flow at each step's start, where the flow leaves (measured
+    flux error <= 4.2e-3 of Q0, the first BDF1 step's; 0.2 % after). With the ports by the drop's
+    sign it acts on the inlet the flow still comes in by and takes 8 % of Q0 (measured) before the
+    flow turns. With the developed inlet the constrained port is the flow's upstream one too."""
+    rows = reversal(straight, "do-nothing")
+    side, beta, _, t, Q, series = rows.T
+    assert np.all(beta == 1.0)  # the backflow term on the downstream port of the flow, always
+    assert side[0] == 1 and side[-1] == -1  # the flow turned within the run
+    turn = np.flatnonzero(np.diff(np.sign(Q)))[0]
+    assert np.sign(series[turn]) != np.sign(series[turn + 1])  # in the same step as the series'
+    err = np.max(np.abs(Q - series)) / 10.0
+    assert err < 6e-3, err
+    by_drop = reversal(straight, "do-nothing", ports_by_drop=True, steps=12)
+    assert np.max(np.abs(by_drop[:, 4] - by_drop[:, 5])) / 10.0 > 5 * err
+    developed = reversal(straight, "developed", steps=18)
+    assert np.array_equal(developed[:, 2], developed[:, 0])  # the constrained port: the flow's upstream one
+    assert developed[0, 0] == 1 and developed[-1, 0] == -1
 
 
 def test_chord_iteration_gives_the_newton_steps_to_the_step_tolerance():
