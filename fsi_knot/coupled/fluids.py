@@ -26,7 +26,7 @@ from geometry.crossing import WINDOW, JunctionGeometry
 from ..core.errors import FluidSolverError
 from ..core.params import SIDES
 from ..core.scene import Scene
-from ..fem.compat import dolfinx, function_space
+from ..fem.compat import dof_coordinates, dolfinx, function_space
 from ..fem.mesh import load_footprint, load_junction, load_window, mean_cell_size
 from ..fem.transfer import PointEvaluator, match_points
 from ..fluid.lubrication import ChannelReynolds
@@ -168,11 +168,14 @@ class StokesFluid(_Linear):
             ch = self.jm.channel(side)
             cs = self.solvers[side] = self._channel(ch, eta, opts)
             self._zeta_eval[side] = PointEvaluator(self.membrane_mesh, cs.x_ref[:, [0, 2]], outside="zero")
-            # window pressure dofs of this channel, gathered on every rank, matched to membrane P1 dofs
+            # window pressure dofs of this channel, gathered on every rank, matched to membrane P1
+            # dofs by their points (`dof_coordinates`: tabulate_dof_coordinates put a rank's dofs
+            # that no local cell touches at the origin, and the centre vertex took the pressure of
+            # any of them, so Q under mpirun depended on the partition: 4e-5 at 10 kPa)
             Qs = cs.pressure_space()
             facets = ch.facet_tags.find(WINDOW)
             wdofs, qdofs = dolfinx.fem.locate_dofs_topological((cs.W.sub(1), Qs), 2, facets)
-            coords = Qs.tabulate_dof_coordinates()[qdofs][:, [0, 2]] if len(qdofs) else np.zeros((0, 2))
+            coords = dof_coordinates(Qs)[qdofs][:, [0, 2]] if len(qdofs) else np.zeros((0, 2))
             all_coords = np.concatenate(comm.allgather(coords))
             idx = match_points(qx, all_coords, tol)
             if np.any(idx < 0):

@@ -292,6 +292,39 @@ def owned_from_cells(V, dofs: np.ndarray, values: np.ndarray, fill: float) -> np
     return out
 
 
+def dof_coordinates(V) -> np.ndarray:
+    """Coordinates (m, (owned + ghost dofs, 3)) of the dofs of ``V`` (not a subspace), also at
+    the dofs that none of this rank's cells touch.
+
+    0.5.2's ``tabulate_dof_coordinates`` takes each dof's point from the local cells: on a
+    parallel submesh (`create_submesh`) a rank's dofmap can hold dofs, owned or ghost, that no
+    local cell touches, and it leaves them at the origin (the layered level-0 channels under
+    ``mpirun -n 2``: a few on each rank's window, where they matched the membrane's centre
+    vertex). Their points come from the ranks whose cells touch them, through their owners.
+    Collective.
+    """
+    # 0.7+: the same (tabulate_dof_coordinates is unchanged; the submesh's index maps may differ)
+    x = V.tabulate_dof_coordinates().copy()
+    im = V.dofmap.index_map
+    touched = np.zeros(im.size_local + im.num_ghosts, dtype=bool)
+    touched[cell_dofs(V)] = True
+    comm = V.mesh.comm
+    if not comm.allreduce(not touched.all(), op=MPI.LOR):
+        return x
+    ref = np.flatnonzero(touched).astype(np.int32)
+    ghosts = np.asarray(im.ghosts, dtype=PETSc.IntType)
+    v = PETSc.Vec().createGhost(ghosts, (im.size_local, im.size_global), comm=comm)
+    for k in range(x.shape[1]):
+        v.array[:] = owned_from_cells(V, ref, x[ref, k], fill=np.nan)
+        v.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with v.localForm() as local:
+            x[~touched, k] = local.array[~touched]
+    v.destroy()
+    if comm.allreduce(bool(np.isnan(x).any()), op=MPI.LOR):
+        raise RuntimeError("dof_coordinates: a dof that no rank's cells touch")
+    return x
+
+
 # ---- meshes -----------------------------------------------------------------------------------
 def model_to_mesh(model, comm=MPI.COMM_WORLD, rank: int = 0, gdim: int = 3):
     """gmsh model -> (mesh, cell_tags, facet_tags)."""

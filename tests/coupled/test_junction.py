@@ -654,3 +654,43 @@ def test_mpi_stokes_point_equals_serial(tmp_path):
     assert par.returncode == 0, par.stderr[-2000:]
     d = json.loads(par.stdout)
     assert d["Q"] == pytest.approx(serial["Q"], rel=1e-6) and d["converged"]
+
+
+WINDOW_LOAD_SCRIPT = """
+import numpy as np
+from mpi4py import MPI
+from fsi_knot.core.params import Numerics
+from fsi_knot.core.scene import Scene
+from fsi_knot.coupled.fluids import StokesFluid, junction_geometry
+scene = Scene(numerics=Numerics(fidelity="stokes", level=0))
+geom = junction_geometry(scene)
+serial = StokesFluid(scene, geom, MPI.COMM_SELF)
+serial.solve()
+ref = serial.unit_fields()
+serial.close()
+for _ in range(3):  # the partition of the distributed mesh differs from one load to the next
+    fluid = StokesFluid(scene, geom, MPI.COMM_WORLD)
+    fluid.solve()
+    fields = fluid.unit_fields()
+    fluid.close()
+    err = MPI.COMM_WORLD.allreduce(max(np.max(np.abs(fields[s] - ref[s])) for s in ref), op=MPI.MAX)
+    if MPI.COMM_WORLD.rank == 0:  # (the ranks' lines can interleave)
+        print("ERR", repr(err), flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_window_pressure_on_two_ranks_is_the_serial_one(tmp_path):
+    """The unit solves' window pressure at the membrane's load dofs, over two ranks, equals a serial
+    copy's on each rank, on three partitions. The map is by dof points: the centre vertex took the
+    pressure of any dof that no local cell touched (tabulate_dof_coordinates left them at the
+    origin): wrong by 0.11-0.16 of the unit drop on 4 of 6 partitions, and Q of a point under
+    mpirun moved by up to 4e-5 with the partition."""
+    from conftest import run_under_mpirun
+
+    script = tmp_path / "window_load.py"
+    script.write_text(WINDOW_LOAD_SCRIPT)
+    run = run_under_mpirun(script, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    errs = [float(line.split()[1]) for line in run.stdout.splitlines() if line.startswith("ERR")]
+    assert len(errs) == 3 and max(errs) < 1e-10, errs

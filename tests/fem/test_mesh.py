@@ -201,3 +201,48 @@ def test_loader_under_mpirun(tmp_path):
     run = run_under_mpirun(script, timeout=300, path=[Path(__file__).parent])  # the script imports test_mesh
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout.count("OK") == 2
+
+
+DOF_COORDINATES_SCRIPT = textwrap.dedent("""
+    import numpy as np
+    from mpi4py import MPI
+    from fsi_knot.fem import compat, mesh as fm
+    from geometry import crossing as gc
+    comm = MPI.COMM_WORLD
+    jm = fm.load_junction(gc.JunctionGeometry(level=0), layered=True)
+    for ch in (jm.upper, jm.lower):
+        V = compat.function_space(ch.mesh, "Lagrange", 1)
+        im = V.dofmap.index_map
+        n = im.size_local + im.num_ghosts
+        x = compat.dof_coordinates(V)
+        untouched = n - len(np.unique(compat.cell_dofs(V)))
+        g = np.concatenate(comm.allgather(im.local_to_global(np.arange(n, dtype=np.int32))))
+        X = np.concatenate(comm.allgather(x))
+        nodes = np.concatenate(comm.allgather(ch.mesh.geometry.x))
+        # a global dof has one point on every rank, distinct dofs distinct points, the mesh's nodes
+        order = np.argsort(g, kind="stable")
+        g, X = g[order], X[order]
+        first = np.r_[True, g[1:] != g[:-1]]
+        spread = np.max(np.abs(X - np.repeat(X[first], np.diff(np.r_[np.flatnonzero(first), len(g)]), axis=0)))
+        points = np.unique(np.round(X[first] / 1e-12).astype(np.int64), axis=0)
+        mesh_points = np.unique(np.round(nodes / 1e-12).astype(np.int64), axis=0)
+        untouched = comm.allreduce(untouched)
+        if comm.rank == 0:
+            print(ch.name, "untouched", untouched, "spread", spread, "points", len(points), "dofs", im.size_global)
+        assert spread < 1e-15, spread
+        assert len(points) == im.size_global and np.array_equal(points, mesh_points)
+    print("OK", comm.rank)
+""")
+
+
+@pytest.mark.slow
+def test_dof_coordinates_of_distributed_submesh(tmp_path):
+    """`compat.dof_coordinates` on the channel submeshes over two ranks: every global dof has the
+    same point on each rank that holds it, and the points are the mesh's nodes, one per dof.
+    (``tabulate_dof_coordinates`` puts the dofs that no local cell touches at the origin; the
+    window pressure of the centre vertex then came from one of them, `StokesFluid`.)"""
+    script = tmp_path / "dof_coordinates.py"
+    script.write_text(DOF_COORDINATES_SCRIPT)
+    run = run_under_mpirun(script, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr[-3000:]
+    assert run.stdout.count("OK") == 2
