@@ -222,7 +222,7 @@ class StokesFluid(_Linear):
             Qs = cs.pressure_space()
             wdofs, qdofs = dolfinx.fem.locate_dofs_topological((cs.W.sub(1), Qs), 2, ch.facet_tags.find(ch.wall))
             axis = 0 if side == "upper" else 2
-            self._wall_p[side] = (np.asarray(wdofs), Qs.tabulate_dof_coordinates()[qdofs][:, axis].copy())
+            self._wall_p[side] = (np.asarray(wdofs), dof_coordinates(Qs)[qdofs][:, axis].copy())
         return self._wall_p[side]
 
     def _wall_values(self, side: str, offset: float, factor: float):

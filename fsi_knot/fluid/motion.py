@@ -25,6 +25,7 @@ from ..core.params import Channel
 from ..fem.compat import (
     PETSc,
     assemble_matrix_into,
+    dof_coordinates,
     dolfinx,
     petsc_vec,
     set_bc,
@@ -89,7 +90,7 @@ class WallExtension:
         self._dofs = np.unique(np.concatenate([dofs_fixed, dofs_walls])).astype(np.int32)
         self._g = dolfinx.fem.Function(V)
         self.bcs = [dolfinx.fem.dirichletbc(self._g, self._dofs)]
-        x = V.tabulate_dof_coordinates()
+        x = dof_coordinates(V)  # also at dofs no local cell touches (a parallel submesh)
         #: reference coordinates of the window's and the walls' dofs, where `__call__` takes the
         #: boundary's displacement
         self.wall_points = x[self._dofs].copy()
