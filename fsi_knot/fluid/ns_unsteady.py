@@ -164,6 +164,7 @@ class UnsteadyChannel(NSChannel):
         self._dt_prev = None  # the last step's length (None: no step yet, the next is BDF1)
         self._dt = None  # the step in progress (None: between steps)
         self._r_start = None  # relative residual the step in progress started from
+        self._renewed_at_floor = False  # the step in progress renewed its Jacobian below `_floor`
         self.factorizations_per_step = []
         self.jacobians = 0  # full Newton iterations (a Jacobian assembled and factorised)
         self.chord_iterations = 0  # iterations with the Jacobian of an earlier one
@@ -235,7 +236,7 @@ class UnsteadyChannel(NSChannel):
             raise ValueError(f"dt = {dt!r} s: must be > 0")
         prev = self._dt_prev if self.topt.order == 2 else None
         self._set_coefficients(*forms.bdf_coefficients(dt, prev))
-        self._dt, self._r_start = dt, None
+        self._dt, self._r_start, self._renewed_at_floor = dt, None, False
         w_n, w_nm1 = (h.x.array for h in self._w_hist)
         if self.topt.extrapolate and self._dt_prev is not None:
             self.w.x.array[:] = w_n + (dt / self._dt_prev) * (w_n - w_nm1)
@@ -329,7 +330,7 @@ class UnsteadyChannel(NSChannel):
                 self._full_step()
             its += 1
             r_prev, r = r, self._residual(dp)
-            if chord and not r < self.topt.chord_rate * r_prev and r_prev > self._floor():
+            if chord and not r < self.topt.chord_rate * r_prev and self._judged(r_prev):
                 self._jacobian_key = None  # renew the Jacobian at the next iteration
                 if not (math.isfinite(r) and r < r_prev):  # undo a chord step that did not help
                     self._newton.x.axpy(1.0, self._newton.dx)
@@ -380,9 +381,23 @@ class UnsteadyChannel(NSChannel):
         return flow
 
     def _floor(self) -> float:
-        """The residual below which a contraction is not judged (ten times the step's
-        tolerance: near it, round-off limits what any iteration gains)."""
+        """The residual below which a commit's contraction is not judged, and a chord
+        iteration's only once per step (ten times the step's tolerance: near it, round-off
+        limits what any iteration gains)."""
         return 10.0 * max(self.topt.rtol, self.topt.step_rtol * (self._r_start or 0.0))
+
+    def _judged(self, r_prev: float) -> bool:
+        """Whether a chord iteration from ``r_prev`` that contracts by less than `chord_rate`
+        renews the Jacobian: above `_floor` always, below it once per step. (Never below it, a
+        stale Jacobian stalled there above the tolerance: DFG 2D-2 at t = 1.01 s contracted by
+        0.37-1.0 from 2.6e-8 and ended its 12 iterations at 4.0e-9 against 2.6e-9; a fresh one
+        reaches 1e-11 in one iteration.)"""
+        if r_prev > self._floor():
+            return True
+        if self._renewed_at_floor:
+            return False
+        self._renewed_at_floor = True
+        return True
 
     # ---- whole steps --------------------------------------------------------------------------------
     def step(self, dp: float, dt: float) -> NSStep:
