@@ -316,7 +316,7 @@ class CoupledJunction:
         surface = self.membrane.surface_zeta() if self.membrane.law.finite_kinematics else res.zeta
         x_new = surface.x.array.copy()
         if self.walls is not None:
-            x_new = np.concatenate([x_new, self.walls.state(net, dp)])
+            x_new = np.concatenate([x_new, self._walls_state(net, dp)])
         # a nonlinear fluid is solved inexactly: as accurate as the coupling needs next
         self.fluid.tighten(float(np.linalg.norm(x_new - x) / max(np.linalg.norm(x_new), 1e-300)))
         return x_new, net.Q, (net, flows, q, res)
@@ -326,6 +326,12 @@ class CoupledJunction:
         eps = self.scene.numerics.eps_gap
         self.bounds.upper[: self._nz] = (1 - eps) * (self._depth_lower + far["lower"])
         self.bounds.lower[: self._nz] = -(1 - eps) * (self._depth_upper + far["upper"])
+
+    def _walls_state(self, net, dp: float) -> np.ndarray:
+        """The walls' part of the coupled state under the last response of the junction's fluid
+        as it is now (the unsteady rung swaps in its time integrators, whose pressure is the
+        step's; the walls were built with the steady rung's)."""
+        return self.walls.state(net, dp, self.fluid)
 
     def _material_load(self, q):
         """The fluid's load (known over fixed window points) at the membrane's material points:

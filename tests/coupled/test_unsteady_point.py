@@ -11,6 +11,7 @@
   its Q is the steady 2 kPa point's to 1e-5 (measured 4.7e-10).
 """
 
+import dataclasses
 import math
 import types
 
@@ -420,6 +421,42 @@ def test_the_unsteady_fluid_is_built_on_channels_the_walls_have_moved():
             j.fluid.jm.channel(side).mesh.geometry.x[:] = x
         if uf is not None:
             uf.close()
+        j.close()
+
+
+@pytest.mark.fem
+def test_the_compliant_walls_take_the_time_integrators_pressure():
+    """In the unsteady rung the block round the window is loaded by the step's pressure, that of
+    the time integrators, not by the steady rung's fields (which stay at the start point's flow:
+    the walls then lagged the pressure by the whole ramp). A uniform 1 kPa in both integrators
+    and none in the steady channels: the walls' part of the coupled state is the block's scale
+    times 1 kPa on every profile bin (it was 0)."""
+    from fsi_knot.core.params import SIDES
+    from fsi_knot.coupled.network import PortPressures
+
+    sc = paper_scene("conforming", fidelity="navier-stokes", level=0)
+    sc = sc.replace(
+        device=dataclasses.replace(sc.device, walls=dataclasses.replace(sc.device.walls, model="compliant"))
+    )
+    j = CoupledJunction(sc)
+    uf = us.UnsteadyFluid(j.fluid)
+    steady = j.fluid
+    try:
+        for side in SIDES:
+            steady.solvers[side].w.x.array[:] = 0.0
+            uc = uf.channels[side]
+            _, pdofs = uc.W.sub(1).collapse()
+            uc.w.x.array[:] = 0.0
+            uc.w.x.array[pdofs] = 1e3
+        net = PortPressures(0.0, 0.0, 0.0, 0.0, 0.0)
+        j.fluid = uf
+        walls = j._walls_state(net, 1.0)
+        assert walls.size > 0 and np.allclose(walls, j.walls.scale * 1e3, rtol=1e-12), walls
+        j.fluid = steady
+        assert np.allclose(j._walls_state(net, 1.0), 0.0)
+    finally:
+        j.fluid = steady
+        uf.close()
         j.close()
 
 
