@@ -186,18 +186,17 @@ class WindowWalls:
             self.membrane.wall_motion[side].x.array[:] = motion
         return far
 
-    def state(self, net, dp: float, fluid=None) -> np.ndarray:
+    def state(self, net, dp: float, fluid) -> np.ndarray:
         """The walls' part of the state from the fluid's last response (its pressure on each
         channel's walls, binned onto the profiles' grids; ``net`` the network's port pressures
-        under the applied ``dp``, Pa). ``fluid``: the one that responded (default the junction's
-        steady rung, built with the walls; the unsteady rung's time integrators pass their own,
-        whose pressure is the step's). The walls take the gauge pressure: the network's pressures
+        under the applied ``dp``, Pa). ``fluid``: the one that responded (the unsteady rung's time
+        integrators, not the steady rung the walls were built with: its fields stay at the start
+        point's flow). The walls take the gauge pressure: the network's pressures
         keep the knot's outlet at 0, while the lower of its two ports is at atmospheric pressure
         (the outlet for dp > 0, the inlet for dp < 0: the pressurised end is the one the flow
         enters, as for the straight segments, `network._solve_chain`), so for dp < 0 they are
         raised by |dp|."""
         gauge = max(0.0, -float(dp))
-        fluid = self.fluid if fluid is None else fluid
         parts = []
         for side in SIDES:
             s, p = fluid.wall_pressure(net, side)

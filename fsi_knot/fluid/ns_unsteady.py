@@ -198,8 +198,8 @@ class UnsteadyChannel(NSChannel):
         self._w_hist[0].x.array[:] = self.w.x.array
         self._w_hist[1].x.array[:] = self.w.x.array
         self._x_hist = [self.mesh.geometry.x[:, : self._gdim].copy(), None]
-        self._dt_prev, self._dt, self._r_start = None, None, None
-        self._flow_side, self._dp_start = None, 0.0
+        self._dt_prev = None
+        self._between_steps()
         self.t, self.steps = float(t), 0
         if dp is not None:
             self._dp = float(dp)
@@ -245,7 +245,7 @@ class UnsteadyChannel(NSChannel):
         prev = self._dt_prev if self.topt.order == 2 else None
         self._set_coefficients(*forms.bdf_coefficients(dt, prev))
         self._dt, self._r_start, self._renewed_at_floor = dt, None, False
-        Q = self.fluxes()[1]  # the state is w^n: its flow's direction sets the ports of the step
+        Q = self._scalars_now(("Q_out",))["Q_out"]  # the state is w^n: its flow sets the step's ports
         self._flow_side = (1 if Q > 0 else -1) if Q != 0.0 else None
         self._dp_start = abs(self._dp)
         w_n, w_nm1 = (h.x.array for h in self._w_hist)
@@ -290,7 +290,12 @@ class UnsteadyChannel(NSChannel):
         self._x_hist = [self.mesh.geometry.x[:, : self._gdim].copy(), self._x_hist[0]]
         self.t += self._dt
         self.steps += 1
-        self._dt_prev, self._dt, self._r_start = self._dt, None, None
+        self._dt_prev = self._dt
+        self._between_steps()
+
+    def _between_steps(self) -> None:
+        """No step in progress: nor its length, starting residual, ports or starting drop."""
+        self._dt, self._r_start = None, None
         self._flow_side, self._dp_start = None, 0.0
 
     def _port_side(self, dp: float) -> int:
@@ -303,7 +308,7 @@ class UnsteadyChannel(NSChannel):
         """As `NSChannel._scale`, the drop no less than a quarter of the step's starting one: a
         drop passing through 0 within a step (a decelerating flow) leaves the unit of its
         relative residuals finite."""
-        return super()._scale(math.copysign(max(abs(dp), 0.25 * self._dp_start), dp))
+        return super()._scale(max(abs(dp), 0.25 * self._dp_start))
 
     def _need_step(self, name: str) -> None:
         if self._dt is None:
@@ -511,8 +516,7 @@ class UnsteadyChannel(NSChannel):
         for h, v in zip(self._w_hist, hist):
             h.x.array[:] = v
         self._x_hist = [None if x is None else x.copy() for x in xs]
-        self._dt, self._r_start = None, None
-        self._flow_side, self._dp_start = None, 0.0
+        self._between_steps()
 
     def residual_scale(self, dp: float) -> float:
         """``|F(0)|`` of the drop ``dp`` (the unit of every relative residual here)."""
