@@ -449,9 +449,22 @@ class NavierStokesFluid(StokesFluid):
         return {side: cs.state() for side, cs in self.solvers.items()}
 
     def set_flow_state(self, state: dict) -> None:
-        """Put back each channel's state taken by `flow_state` (on the current geometry)."""
+        """Put back each channel's state taken by `flow_state` (on the current geometry), and the
+        secant resistances the next response starts from: those of that state. The response
+        scales each channel's state to the drop those secants give (`stage_step`), so a secant
+        left by another response (a failed attempt at 36 kPa: drops of 16.9 kPa for the restored
+        24 kPa point's 11.2) would scale the restored flow by half again, and its Newton failed."""
         for side, st in state.items():
-            self.solvers[side].restore(st)
+            cs = self.solvers[side]
+            cs.restore(st)
+            self._flows[side] = cs.newton_step(st[0], 0) if st[0] != 0 else None  # no iteration: its flow
+
+    def reset(self) -> None:
+        """Forget the flow: each channel at rest and the unit-Stokes secants, as after
+        construction (the next response starts from Stokes, whatever responses came before)."""
+        for cs in self.solvers.values():
+            cs.reset()
+        self._flows = {side: None for side in SIDES}
 
     def tighten(self, coupling_residual: float) -> None:
         """Set the inexactness of the next response from the coupling residual (Eisenstat-Walker

@@ -929,6 +929,8 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
         if state is not None:  # that point's flow: the steady Newton converges from it at once
             fluid.set_flow_state(state)
             log.info("unsteady dp = %g Pa: the %g Pa point's flow restored", dp, d0)
+        else:  # from rest, not from the flow a failed steady attempt left (another geometry)
+            fluid.reset()
         fluid.persist(True)
         tol = junction.options.tol
         try:
@@ -941,8 +943,7 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
         except SolverError as exc:
             log.warning("unsteady dp = %g Pa: the flow of the %g Pa point failed again (%s)", dp, d0, exc)
         log.warning("unsteady dp = %g Pa: the flow of the %g Pa point did not settle again; starting from rest", dp, d0)
-    for cs in fluid.solvers.values():
-        cs.reset()
+    fluid.reset()
     x = np.zeros(len(junction.bounds.upper))
     _place(junction, x)
     return x, 0.0

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.fem
 
 from conftest import paper_scene
 
-from fsi_knot.core.errors import InputError
+from fsi_knot.core.errors import FluidSolverError, InputError
 from fsi_knot.coupled.fluids import NavierStokesFluid
 from fsi_knot.coupled.junction import CoupledJunction
 
@@ -178,6 +178,47 @@ def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_
         for cs in ns0.fluid.solvers.values():
             assert cs.fluxes()[1] == pytest.approx(r.Q, rel=1e-6)
     assert steps[True] < steps[False]
+
+
+@pytest.mark.parametrize("kept", [True, pytest.param(False, marks=pytest.mark.slow)])
+def test_the_unsteady_start_does_not_depend_on_a_failed_attempt_before_it(ns0, kept):
+    """The unsteady rung's start from a converged point restores that point's flow; a failed
+    steady attempt before it (here: a response at 12 kPa on a deflection 1.5 times the point's,
+    a flow on another geometry, as a failing point leaves it) must not change what the start does. The fluid's
+    secant resistances are part of what the start restores: with those of the attempt the
+    restored flow was scaled to the attempt's drops and its Newton failed (the conforming 36 kPa
+    point's start in a study, docs/models/unsteady.md). Same Newton steps and the point's Q,
+    attempt or not: one step from the kept flow (it is converged); without a kept flow the start
+    is the one from rest either way (the slow case: 3 min)."""
+    from fsi_knot.coupled import unsteady as us
+
+    r = ns0.solve(6e3)
+    assert r.converged
+    flows = dict(ns0._flows) if kept else {}
+    z = ns0._converged[-1][1]
+
+    def fail_an_attempt():
+        ns0.zeta.x.array[:] = 1.5 * z[: ns0._nz]
+        ns0.fluid.set_deflection(ns0.zeta)
+        ns0.fluid.persist(False)
+        try:
+            ns0.fluid.respond(ns0.network, 12e3)
+        except FluidSolverError:  # a failure is what this stands for
+            pass
+
+    steps, Q = [], []
+    for attempt in (False, True):
+        ns0.fluid.reset()
+        ns0._flows = dict(flows)
+        if attempt:
+            fail_an_attempt()
+        before = ns0.fluid.affine_steps
+        _, d0 = us._initial_state(ns0, 7e3)
+        assert d0 == 6e3
+        steps.append(ns0.fluid.affine_steps - before)
+        Q.append([cs.fluxes()[1] for cs in ns0.fluid.solvers.values()])
+    assert steps[1] == steps[0] and (steps[0] == 1 or not kept)  # measured: 1 and 5 (from rest)
+    assert Q[1] == pytest.approx(Q[0], rel=1e-9) and Q[0] == pytest.approx([r.Q, r.Q], rel=1e-6)
 
 
 def test_an_unsteady_points_last_step_starts_the_next_integration_as_it_was(ns0):
