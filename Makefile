@@ -31,7 +31,7 @@ DEV_PKGS := ruff==0.8.4 pytest-xdist==3.6.1 mkdocs==1.6.1 mkdocs-material==9.8.1
 # the fast suite runs on both cores
 TEST_WORKERS ?= 2
 
-.PHONY: setup lint format test test-slow test-all docs report front-figure study calibrate browse paper-figures reduced-study tradeoff tradeoff-quick tradeoff-ns-l2 inertia inertia-l1 ns-level2 membrane-law walls knots experiments calibrations extremes soft-membrane \
+.PHONY: setup lint format test test-slow test-all docs report front-figure study calibrate browse paper-figures reduced-study tradeoff regimes tradeoff-quick tradeoff-ns-l2 inertia inertia-l1 ns-level2 membrane-law walls knots experiments calibrations extremes soft-membrane \
         bench clean help $(addprefix study-,$(STUDY_FILES))
 
 help:
@@ -50,6 +50,7 @@ help:
 	@echo "make tradeoff       speed/accuracy ladder (levels 0..3, ~3 h) -> results/tradeoff.h5, .png"
 	@echo "make tradeoff-quick the ladder at levels 0..2, Navier-Stokes at 0..1 (1 h 23 min on 2 cores) -> results/tradeoff_quick.h5, .png"
 	@echo "make tradeoff-ns-l2 the Navier-Stokes rung at level 2 beside tradeoff-quick's (one process, 16.6 GB; hours; RESUME=1, archive/) -> results/tradeoff_ns_l2.h5"
+	@echo "make regimes        the flow regime of every archived top-rung point (seconds) -> fsi_knot/data/flow_regimes.json, read by auto"
 	@echo "make inertia        Stokes vs Navier-Stokes, level 0, both scenes -> results/inertia.h5, .png, inertia_flow.png"
 	@echo "make inertia-l1     the same at level 1 (4-30 kPa, + the ladder's 2/10/40 kPa) -> results/inertia_l1.h5, .png"
 	@echo "make ns-level2      Navier-Stokes at level 2, 10 kPa, both scenes (one process, 16.6 GB, ~1 h) -> results/ns_level2.h5"
@@ -159,6 +160,10 @@ tradeoff: setup
 	@# one process: the two level-3 Stokes runs at once would need more than 24 GB
 	$(ALONE) $(FSI) study studies/tradeoff.toml -o $(RESULTS)/tradeoff.h5 $(STUDY_FLAGS)
 	$(PY) scripts/tradeoff.py $(RESULTS)/tradeoff.h5 --plot $(RESULTS)/tradeoff.png --summary fsi_knot/data/tradeoff_summary.json
+
+# the flow regime (steady, unsteady, failed) of every archived top-rung point, which `auto` reads
+regimes: setup
+	$(PY) scripts/flow_regimes.py archive/top_rung.h5 archive/top_rung_rect.h5 archive/top_rung_rect_l1.h5 --out fsi_knot/data/flow_regimes.json
 
 tradeoff-quick: setup
 	@mkdir -p $(RESULTS)

@@ -41,6 +41,10 @@ A combination is *admissible* when every correction whose effect is not known is
    or, if none is admissible (e.g. inertia beyond its law for a knot of several units, which has
    no Navier-Stokes rung), the one missing the fewest required corrections.
 
+A Navier-Stokes choice also carries where its points were steady, unsteady (the unsteady rung's
+time means, up to 20 min a point) or failed on the stored top-rung runs of the same section,
+membrane law and walls (`fsi_knot.analysis.regimes`), and says it in its reasons.
+
 A failed ladder point and an unjudged one are thus kept apart: the first makes a rung the last
 resort, the second only leaves its error unknown. The choice, the estimated error of each part
 and in total, and the reasons are returned (`Choice`) and recorded by the callers
@@ -63,8 +67,9 @@ from geometry.crossing import RATIO
 from ..core.errors import InputError
 from ..core.knots import Knot
 from ..core.params import KNOT_FIDELITIES, SIDES
-from ..core.resources import tradeoff_summary
+from ..core.resources import flow_regimes, tradeoff_summary
 from ..core.scene import Scene
+from .regimes import expected_regime, regime_text
 
 log = logging.getLogger(__name__)
 
@@ -118,7 +123,9 @@ class Choice:
     rung failed on the ladder); ``corrections``: per correction its law, abscissa, fitted range,
     where the scene's value lies, the estimated effect and whether it is on and why;
     ``reasons``: the lines of the decision; ``probe``: the point the abscissas came from;
-    ``candidates``: every combination considered.
+    ``candidates``: every combination considered; ``regime``: for a Navier-Stokes choice, where
+    its points were steady, unsteady or failed on the stored top-rung runs of the same section,
+    membrane law and walls (`regimes.expected_regime`; None: not Navier-Stokes, or not known).
     """
 
     fidelity: str
@@ -136,6 +143,7 @@ class Choice:
     corrections: list = field(default_factory=list)
     reasons: list = field(default_factory=list)
     probe: dict = field(default_factory=dict)
+    regime: dict | None = None
 
     @property
     def fluid(self) -> str:
@@ -585,6 +593,14 @@ def choose_fidelity(scene: Scene, summary: dict | None = None, estimate: bool = 
     errors = {"rung": c["rung_error"], **{k: float(c["effects"][k]) for k in CORRECTIONS}}
     mem = by["finite_strain"]
     wal = by["walls"]
+    regime = None
+    if c["fidelity"] == "navier-stokes":  # whether its points will need the unsteady rung
+        regime = expected_regime(
+            flow_regimes(), _scene_shape(scene), c["level"], c["membrane"], c["walls"], _dp_max(scene)
+        )
+        lines.append(regime_text(regime, _dp_max(scene)))
+        if regime is not None and regime["failed_from"] is not None:
+            log.warning("auto fidelity: %s", lines[-1])
     return Choice(
         c["fidelity"],
         c["level"],
@@ -601,6 +617,7 @@ def choose_fidelity(scene: Scene, summary: dict | None = None, estimate: bool = 
         corrections=corr,
         reasons=[reason, *lines],
         probe=_probe_dict(probe),
+        regime=regime,
     )
 
 

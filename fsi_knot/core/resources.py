@@ -49,6 +49,13 @@ def tradeoff_summary() -> dict:
     return json.loads(p.read_text(encoding="utf-8")) if p.is_file() else {}
 
 
+def flow_regimes() -> list:
+    """The shipped flow regimes of the stored top-rung points (`fsi_knot.analysis.regimes`;
+    [] if absent)."""
+    p = _data().joinpath("flow_regimes.json")
+    return json.loads(p.read_text(encoding="utf-8")) if p.is_file() else []
+
+
 def experiments_text() -> str:
     """TOML text of the shipped ``experiments.toml`` (the paper's quoted values)."""
     return _data().joinpath("experiments.toml").read_text(encoding="utf-8")
