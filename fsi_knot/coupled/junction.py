@@ -311,7 +311,9 @@ class CoupledJunction:
         res = self.membrane.solve(self._material_load(q))
         free_petsc_garbage(MPI.COMM_SELF)  # the redundant membrane's (and footprints') temporaries
         if not res.converged:
-            raise MembraneSolverError(f"membrane Newton did not converge (load fraction {res.load_fraction:.3g})")
+            start = "" if math.isnan(res.start_residual) else f"; its start's residual {res.start_residual:.2g}"
+            frac = f"load fraction {res.load_fraction:.3g}{start}"
+            raise MembraneSolverError(f"membrane Newton did not converge ({frac})")
         # the fluid follows the surface above its fixed window points (for FvK: zeta itself)
         surface = self.membrane.surface_zeta() if self.membrane.law.finite_kinematics else res.zeta
         x_new = surface.x.array.copy()

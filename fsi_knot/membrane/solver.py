@@ -123,6 +123,10 @@ class MembraneResult:
         a wall, at the deformed surface's actual position, over the same sample points (0 out of
         contact; None without walls).
     wall_time : seconds. ``zeta`` / ``u`` : copies of the solution Functions (m).
+    start_residual : for a solve that failed before 1e-3 of its load increment, the residual of
+        the state it started from under the load it started from, relative to Newton's reference
+        (the state was converged there, to ``rtol``, unless the walls' bounds or the contact
+        penalty moved since: then the start itself is out of equilibrium); NaN otherwise.
     """
 
     center_deflection: float
@@ -143,6 +147,7 @@ class MembraneResult:
     max_penetration: float | None
     wall_time: float
     num_dofs: int
+    start_residual: float = math.nan
     zeta: Any = field(default=None, repr=False, compare=False)
     u: Any = field(default=None, repr=False, compare=False)
 
@@ -652,15 +657,23 @@ class MembraneSolver:
                     break
         converged = lam >= 1.0
         self._set_state(history[-1][1])
+        start = math.nan
+        if not converged and lam < 1e-3:  # did it fail at its start? (the load barely moved)
+            self._apply_load_fraction(0.0, q0, n0)
+            x0 = history[0][1]
+            self._residual(None, x0, self._b)
+            start = self._b.norm() / f_start
+            self._set_state(history[-1][1])
         self._accept(lam, q0, n0)
         if not converged and self.comm.rank == 0:
             log.warning(
-                "membrane: Newton failed to reach the target load (fraction %.3g after %d steps, " "%d rejected)",
+                "membrane: Newton failed to reach the target load (fraction %.3g after %d steps, %d rejected%s)",
                 lam,
                 steps,
                 rejected,
+                "" if math.isnan(start) else f"; the start's residual {start:.2g} of the reference",
             )
-        return self._result(its, steps, rejected, converged, lam, t0)
+        return dataclasses.replace(self._result(its, steps, rejected, converged, lam, t0), start_residual=start)
 
     def _clip(self, x: PETSc.Vec) -> None:
         """Keep a predicted state's nodes off the walls: each ζ dof within the gap line above its

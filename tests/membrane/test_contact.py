@@ -67,3 +67,25 @@ def test_the_fluid_sees_the_membrane_s_gap(shape, model, q):
     fluid_gap = channel.depth(x[:, 0]) + column_displacement(nodes, surface, "lower", channel, EPS)
     membrane_gap = channel.depth(x[:, 0]) - surface
     assert np.max(np.abs(fluid_gap - membrane_gap)) <= 1e-3 * channel.height
+
+
+def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibrium():
+    """A solve that does not get past 1e-3 of its load increment reports the residual of the
+    state it started from (`MembraneResult.start_residual`): at the Newton tolerance when nothing
+    moved since that state converged; of order one when the wall the membrane presses on moved
+    into it (the failure mode of a coupled iterate whose compliant walls moved: the load is then
+    not the cause). Here no continuation step is allowed, so the solve fails at its start."""
+    channel = Channel(shape="conforming")
+    solver = S.MembraneSolver(
+        S.window_mesh(A, A, 0),
+        Membrane(model="neo-hookean"),
+        eps_gap=EPS,
+        lower_depth=S.channel_depth(channel, "lower"),
+    )
+    assert solver.solve(3e4).converged and np.isnan(solver.solve(3e4).start_residual)
+    solver.max_steps = 0
+    still = solver.solve(3e4)
+    assert not still.converged and still.start_residual < 1e-6
+    solver.wall_motion["lower"].x.array[:] = -0.1 * channel.height  # the floor rises into the membrane
+    moved = solver.solve(3.1e4)
+    assert not moved.converged and moved.start_residual > 1e-2
