@@ -939,6 +939,8 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
                 net, flows = fluid.respond(junction.network, d0)
                 if fluid.consistent(net, flows, tol):
                     log.info("unsteady dp = %g Pa: starts from the converged %g Pa point (Q %.6g m^3/s)", dp, d0, net.Q)
+                    if state is None and junction.carries_flow:  # the next start from it restores it
+                        junction._flows[d0] = fluid.flow_state()
                     return np.asarray(z0, dtype=float).copy(), float(d0)
         except SolverError as exc:
             log.warning("unsteady dp = %g Pa: the flow of the %g Pa point failed again (%s)", dp, d0, exc)

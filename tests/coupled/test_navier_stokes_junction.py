@@ -158,7 +158,8 @@ def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_
     study's checkpoint stores). The unsteady rung's start from that point (`_initial_state`, on
     channels left elsewhere by a failed attempt: here reset to rest) restores them, and the
     steady response on the point's deflection is converged with fewer Newton steps than from rest
-    (the march a resumed 28 kPa point took 4-18 min for), to the point's Q."""
+    (the march a resumed 28 kPa point took 4-18 min for), to the point's Q. A flow the start had
+    to recompute is kept in its turn (each failed point of a study recomputed it: 5 min each)."""
     from fsi_knot.coupled import unsteady as us
 
     r = ns0.solve(6e3)
@@ -177,6 +178,8 @@ def test_a_converged_points_flow_is_kept_and_starts_the_unsteady_rung_without_a_
         assert d0 == 6e3 and np.array_equal(x, ns0._converged[-1][1])
         for cs in ns0.fluid.solvers.values():
             assert cs.fluxes()[1] == pytest.approx(r.Q, rel=1e-6)
+        # a flow recomputed for the start is kept: the next start from that point restores it
+        assert 6e3 in ns0._flows
     assert steps[True] < steps[False]
 
 
