@@ -902,7 +902,8 @@ def _initial_state(junction, dp: float) -> tuple[np.ndarray, float]:
     """The start of the integration: ``(deflection, its applied pressure)``. The converged point
     of the same sign nearest to ``dp`` (`CoupledJunction.seed`/its converged points), whose flow
     the steady rung recomputes on its deflection (from that point's stored flow where the junction
-    kept it, `CoupledJunction.flow_seed`: else a march from rest); from an unsteady point, its
+    kept it, `CoupledJunction.flow_seed`, with the secants of that flow; else from rest, not from
+    whatever a failed attempt left, and the recomputed flow is then kept); from an unsteady point, its
     last step (`Transient`) as it was, and an unsteady point without it is passed over. The
     channels' states then are that point's: the pressure is switched from its value to ``dp`` at
     t = 0. Without one, rest (the pressure switched on at t = 0)."""
