@@ -163,7 +163,7 @@ tradeoff: setup
 
 # the flow regime (steady, unsteady, failed) of every archived top-rung point, which `auto` reads
 regimes: setup
-	$(PY) scripts/flow_regimes.py archive/top_rung.h5 archive/top_rung_rect.h5 archive/top_rung_rect_l1.h5 --out fsi_knot/data/flow_regimes.json
+	$(PY) scripts/flow_regimes.py $(sort $(wildcard archive/top_rung*.h5)) --out fsi_knot/data/flow_regimes.json
 
 tradeoff-quick: setup
 	@mkdir -p $(RESULTS)

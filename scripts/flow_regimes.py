@@ -2,8 +2,9 @@
 unsteady (a time mean) or failed, with the section, level, membrane law and walls of its run
 (`fsi_knot.analysis.regimes`). Writes the JSON `auto` reads.
 
-    python scripts/flow_regimes.py archive/top_rung.h5 archive/top_rung_rect.h5 \
-        --out fsi_knot/data/flow_regimes.json
+    python scripts/flow_regimes.py archive/top_rung*.h5 --out fsi_knot/data/flow_regimes.json
+
+(`make regimes`; files without a Navier-Stokes run add nothing.)
 """
 
 import argparse

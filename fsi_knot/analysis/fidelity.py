@@ -69,7 +69,7 @@ from ..core.knots import Knot
 from ..core.params import KNOT_FIDELITIES, SIDES
 from ..core.resources import flow_regimes, tradeoff_summary
 from ..core.scene import Scene
-from .regimes import expected_regime, regime_text
+from .regimes import expected_regime, regime_text, section_shape
 
 log = logging.getLogger(__name__)
 
@@ -195,11 +195,6 @@ def load_summary(path: Path | None = None) -> dict:
     return json.loads(p.read_text()) if p.is_file() else {}
 
 
-def _scene_shape(scene: Scene) -> str:
-    d = scene.device
-    return d.lower.shape if d.lower.shape == d.upper.shape else "mixed"
-
-
 def _dp_max(scene: Scene) -> float:
     """The sweep pressure of largest magnitude (Pa, signed; 0 for an empty sweep)."""
     sweep = scene.pressure.dp
@@ -249,7 +244,7 @@ def ladder_rungs(scene: Scene, summary: dict | None = None, estimate: bool = Tru
     converges there is not known from a coarser one (on the conforming junction level 2
     converged at 40 kPa where levels 0-1 failed), and an estimate would claim it."""
     dp = _dp_max(scene)
-    data = (summary if summary is not None else load_summary()).get(_scene_shape(scene))
+    data = (summary if summary is not None else load_summary()).get(section_shape(scene))
     probe = None
     if data:
         rungs = [
@@ -595,10 +590,9 @@ def choose_fidelity(scene: Scene, summary: dict | None = None, estimate: bool = 
     wal = by["walls"]
     regime = None
     if c["fidelity"] == "navier-stokes":  # whether its points will need the unsteady rung
-        regime = expected_regime(
-            flow_regimes(), _scene_shape(scene), c["level"], c["membrane"], c["walls"], _dp_max(scene)
-        )
-        lines.append(regime_text(regime, _dp_max(scene)))
+        dp_max = _dp_max(scene)
+        regime = expected_regime(flow_regimes(), section_shape(scene), c["level"], c["membrane"], c["walls"], dp_max)
+        lines.append(regime_text(regime, dp_max))
         if regime is not None and regime["failed_from"] is not None:
             log.warning("auto fidelity: %s", lines[-1])
     return Choice(

@@ -27,6 +27,13 @@ from ..results.reader import attr, dataset, iter_run_groups, open_results, read_
 REGIMES = ("steady", "unsteady", "failed")
 
 
+def section_shape(scene) -> str:
+    """The key under which stored data of a scene are kept (the trade-off summary, the regimes):
+    its channels' common section shape, or ``"mixed"``."""
+    d = scene.device
+    return d.lower.shape if d.lower.shape == d.upper.shape else "mixed"
+
+
 def point_regime(converged: bool, unsteady: bool) -> str:
     """The regime of one stored point: ``"unsteady"`` (a time mean), ``"steady"`` or ``"failed"``."""
     if not converged:
@@ -49,7 +56,6 @@ def run_regimes(path: str | Path) -> list[dict]:
             unsteady = np.nan_to_num(dataset(g, "unsteady", n))
             times = dataset(g, "wall_time", n)
             dev = curve.scene.device
-            shape = dev.lower.shape if dev.lower.shape == dev.upper.shape else "mixed"
             points = [
                 {"dp": float(d), "regime": point_regime(bool(c), bool(u)), "time": float(t)}
                 for d, c, u, t in zip(curve.dp, curve.converged, unsteady, times)
@@ -57,7 +63,7 @@ def run_regimes(path: str | Path) -> list[dict]:
             out.append(
                 {
                     "run": run,
-                    "shape": shape,
+                    "shape": section_shape(curve.scene),
                     "level": int(curve.level),
                     "membrane": dev.membrane.model,
                     "walls": dev.walls.model,

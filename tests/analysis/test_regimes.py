@@ -56,12 +56,8 @@ def test_the_expected_regime_comes_from_the_same_choices_at_the_nearest_level():
 
 
 def test_the_shipped_regimes_are_those_of_the_archived_runs():
-    """`make regimes` wrote the shipped file from the archive: it cannot drift from it."""
-    got = [
-        e
-        for name in ("top_rung", "top_rung_rect", "top_rung_rect_l1")
-        for e in run_regimes(ROOT / "archive" / f"{name}.h5")
-    ]
+    """`make regimes` wrote the shipped file from archive/top_rung*.h5: it cannot drift from them."""
+    got = [e for path in sorted((ROOT / "archive").glob("top_rung*.h5")) for e in run_regimes(path)]
     shipped = check_entries(flow_regimes())
     assert json.loads(json.dumps(got)) == shipped
     assert {e["shape"] for e in shipped} == {"conforming", "rectangular"}
