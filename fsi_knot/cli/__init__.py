@@ -14,11 +14,12 @@ import re
 import sys
 
 from ..core import __version__
-from ..core.errors import InputError, MissingDependency, missing
+from ..core.errors import InputError, MissingDependency, SolverError, missing
 
 # module name -> commands it registers (imported lazily so `reduced` never touches dolfinx)
 COMMAND_MODULES = ("scenes", "reduced", "membrane", "solve", "law", "compare", "study", "browse", "calibrate", "report")
 
+EXIT_FAILED = 1
 EXIT_INPUT = 2
 EXIT_MISSING = 3
 
@@ -107,6 +108,10 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"fsi-knot {args.command}: error: {missing('gmsh (the mesher)', exc)}", file=sys.stderr)
         return EXIT_MISSING
+    except SolverError as exc:  # a solve the command cannot go on without (what it stored is kept)
+        _abort_if_parallel()
+        print(f"fsi-knot {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_FAILED
     except BrokenPipeError:  # e.g. `fsi-knot knots 4 | head`
         sys.stderr.close()
         return 0

@@ -8,7 +8,7 @@ import logging
 import math
 
 from ..core import units as U
-from ..core.errors import InputError
+from ..core.errors import InputError, SolverError
 from ..core.params import LEVEL_META, MEMBRANE_MODELS, WALL_MODELS, check_value
 from ..core.scene import load_scene
 from ..results.writer import check_output_path
@@ -130,6 +130,8 @@ def cmd_compare(args) -> int:
             progress=bar.update if bar is not None else None,
             calibrate_only=args.calibrate_only,
         )
+    except SolverError as exc:
+        raise SolverError(f"{exc}; the points solved so far are in {out} (--resume continues)") from exc
     finally:
         if bar is not None:
             bar.close()

@@ -271,3 +271,20 @@ def test_missing_gmsh_is_exit_3(tmp_path):
     assert r.returncode == 3, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("fsi-knot solve: error: gmsh") and "make setup" in lines[0]
+
+
+# ---- a solve a command cannot go on without: exit status 1, one line, what it stored kept ----------
+def test_a_failed_solve_is_one_line_and_exit_1(capsys, tmp_path, monkeypatch):
+    """compare-experiments whose calibration meets a point that did not converge (the top rung's
+    rectifier at -40 kPa): one line naming the failure, the file and --resume, no traceback."""
+    from fsi_knot.analysis import compare
+    from fsi_knot.core.errors import SolverError
+
+    def fails(*args, **kwargs):
+        raise SolverError("rectifier_limit_minus: no prediction at E = 1.2e+06\n(a point did not converge)")
+
+    monkeypatch.setattr(compare, "compare_experiments", fails)
+    monkeypatch.setattr(compare, "choose_rung", lambda *a: (compare.Rung("lubrication", "fvk", "rigid", 0), {}))
+    out = tmp_path / "cal.h5"
+    argv = ["compare-experiments", "--fidelity", "lubrication", "--calibrate-only", "-o", out, "--no-progress"]
+    one_line_error(capsys, argv, "compare-experiments", "no prediction at E = 1.2e+06 (a point", str(out), status=1)
