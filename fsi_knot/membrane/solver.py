@@ -468,17 +468,24 @@ class MembraneSolver:
             raise InputError("nodal_load: must be finite")
         self.nodal_load = arr.copy()
 
-    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A copy of the current state (scaled solution, its load, its nodal load): what `restore`
-        takes back (several membranes of one mesh can share a solver, e.g. a knot's units)."""
-        return self._w.x.array.copy(), self._q_done.x.array.copy(), self._nodal_done.copy()
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """A copy of the current state (scaled solution, its load, its nodal load, the contact
+        penalty it is in equilibrium with): what `restore` takes back (several membranes of one
+        mesh can share a solver, e.g. a knot's units)."""
+        return self._w.x.array.copy(), self._q_done.x.array.copy(), self._nodal_done.copy(), self.contact_stiffness
 
     def restore(self, state) -> None:
-        """Return to a state from `state` (the next `solve` continues from it)."""
-        w, q, n = state
+        """Return to a state from `state` (the next `solve` continues from it), with the penalty it
+        was in equilibrium with: a penalty a later solve raised would put the restored state out
+        of equilibrium (an unsteady step retried after a failed attempt that raised it ten-fold
+        started at a residual 70 times the load's, and its membrane Newton took no load step)."""
+        w, q, n, k = state
         self._w.x.array[:] = w
         self._q_done.x.array[:] = q
         self._nodal_done[:] = n
+        if self.walls and k > 0:
+            self.contact_stiffness = k
+            self._c["k_contact"].value = k
 
     def reset(self) -> None:
         """Forget the current state (zero deflection at zero load)."""

@@ -89,3 +89,29 @@ def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibri
     solver.wall_motion["lower"].x.array[:] = -0.1 * channel.height  # the floor rises into the membrane
     moved = solver.solve(3.1e4)
     assert not moved.converged and moved.start_residual > 1e-2
+
+
+def test_a_restored_state_keeps_the_penalty_it_was_in_equilibrium_with():
+    """A state taken at one contact penalty and restored after a solve that stiffened it (an
+    unsteady step retried after a failed attempt: the attempt raised the penalty) is in
+    equilibrium again: `restore` puts back the penalty with the state. With the stiffer penalty
+    the restored state's residual was of order one (a retried step's membrane took no load step,
+    its start at 70 times the load's residual)."""
+    channel = Channel(shape="conforming")
+    solver = S.MembraneSolver(
+        S.window_mesh(A, A, 0),
+        Membrane(model="neo-hookean"),
+        eps_gap=EPS,
+        lower_depth=S.channel_depth(channel, "lower"),
+    )
+    solver.contact_load_scale = 4e4
+    first = solver.solve(4e4)
+    assert first.converged and first.max_penetration > 0  # in contact: the penalty acts
+    k, state = solver.contact_stiffness, solver.state()
+    solver.contact_load_scale = 4e6  # a hundred-fold penalty, kept while the scale stays
+    assert solver.solve(4e4).converged and solver.contact_stiffness >= 99 * k
+    solver.restore(state)
+    assert solver.contact_stiffness == k
+    solver.max_steps = 0  # the solve fails at its start and reports that start's residual
+    again = solver.solve(4e4)
+    assert not again.converged and again.start_residual < 1e-6
