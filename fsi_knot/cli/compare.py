@@ -131,7 +131,10 @@ def cmd_compare(args) -> int:
             calibrate_only=args.calibrate_only,
         )
     except SolverError as exc:
-        raise SolverError(f"{exc}; the points solved so far are in {out} (--resume continues)") from exc
+        raise SolverError(
+            f"{exc}; the points solved so far are in {out} (--resume keeps a failed point as failed; "
+            "--force solves everything again)"
+        ) from exc
     finally:
         if bar is not None:
             bar.close()

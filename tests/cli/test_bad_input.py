@@ -276,7 +276,7 @@ def test_missing_gmsh_is_exit_3(tmp_path):
 # ---- a solve a command cannot go on without: exit status 1, one line, what it stored kept ----------
 def test_a_failed_solve_is_one_line_and_exit_1(capsys, tmp_path, monkeypatch):
     """compare-experiments whose calibration meets a point that did not converge (the top rung's
-    rectifier at -40 kPa): one line naming the failure, the file and --resume, no traceback."""
+    rectifier at -40 kPa): one line naming the failure and the file, no traceback."""
     from fsi_knot.analysis import compare
     from fsi_knot.core.errors import SolverError
 
