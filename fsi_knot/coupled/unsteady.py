@@ -405,10 +405,16 @@ class UnsteadyFluid:
 
     def _stage(self, side: str, drop0: float, saved) -> tuple[float, float]:
         """The channel's staged step (`UnsteadyChannel.stage_step`): ``(Q0, S)``. A staged law
-        whose flow does not grow with the drop (S <= 0, which no time step of a viscous channel
-        has: the network would pick absurd drops from it, measured up to 4.9 MPa on the conforming
-        28 kPa point) comes from a chord Jacobian of another geometry: the channel is staged again
-        from its state with a fresh one, and if S is still not positive the evaluation fails."""
+        whose flow does not grow with the drop (S <= 0; the network would pick absurd drops from
+        it, measured up to 4.9 MPa on the conforming 28 kPa point) may come from a chord Jacobian
+        of another geometry: the channel is staged again from its state with a fresh one, and if
+        S is still not positive the evaluation fails. A fresh Jacobian does not rule S <= 0 out:
+        the port load is the drop times the flux functional q, so S = q·J⁻¹q, positive where the
+        symmetric part of the step's Jacobian, (3/(2 dt)) M + K + sym C(u), is positive definite;
+        the convective part's, sym(∇u) from the linearised (δu·∇)u, is not, and with a throat's
+        shear rate near 3/(2 dt) S can pass through 0 (measured on the conforming 32 kPa point at
+        3.25 ms: S ≈ −1e-15 at dt = 5e-5 s, and the same step converged at 2.5e-5 s;
+        docs/models/unsteady.md, "Where it fails")."""
         uc = self.channels[side]
         Q0, S = uc.stage_step(drop0)
         if S > 0 and math.isfinite(S):
