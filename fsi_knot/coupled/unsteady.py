@@ -154,6 +154,9 @@ class UnsteadyOptions:
     # columns of a step's last iterations, which a stiff sequence needs (test_accelerators)
     filter_eps: float = 1e-3
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
+    # a step of dt that converged only shorter: keep the shorter step (True) or go back to dt at
+    # the next step (`after_retry`); off until measured on the points the default got through
+    keep_short: bool = False
     network_inertia: bool = True  # the lumped network's tubes and straight segments carry inertia
     # the applied pressure goes from the start point's to dp over this time (s), smoothly: a jump
     # moves the quasi-static membrane in one step against the fluid's inertia (added mass), and
@@ -604,9 +607,10 @@ def integrate_unsteady(
         # reversed a channel's drop), 30 coupling iterations each; the lower channel is near its
         # steady limit point there (the steady probes stop at a 12.6 kPa drop), and a longer
         # step's Jacobian is nearer the steady one. A step of `dt` that fails is retried shorter,
-        # and the next is `dt` again: shorter steps do not make the coupling easier (the fluid's
-        # added mass grows as the step shrinks; the combined rung's 28 kPa point, kept at its
-        # halved steps, failed at ever shorter ones, down to 6e-6 s by 1.3 ms)
+        # and the next is `dt` again unless `keep_short` (`after_retry`): shorter steps did not
+        # make the coupling easier (the fluid's added mass grows as the step shrinks; the combined
+        # rung's 28 kPa point, kept at its halved steps, failed at ever shorter ones, down to
+        # 6e-6 s by 1.3 ms, before the walls' and the penalty's mending)
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         next_log = 1e-3
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
@@ -641,10 +645,9 @@ def integrate_unsteady(
             else:
                 status = "failed"
                 break
-            if h < planned * (1 - 1e-9) and planned > opt.dt * (1 + 1e-9):
-                # a grown step failed: back to the size that succeeded (not below dt), and no
-                # growth to the failed size again
-                dt_now, since, dt_cap = max(h, opt.dt), 0, max(min(dt_cap, 0.5 * planned), opt.dt)
+            if h < planned * (1 - 1e-9) and (planned > opt.dt * (1 + 1e-9) or opt.keep_short):
+                dt_now, since, dt_cap = after_retry(planned, h, dt_cap, opt)
+                log.info("unsteady dp = %g Pa: step %.3g s kept after a retry of %.3g s", dp, dt_now, planned)
             net = fp.output[0]
             ufluid.end_step(net.Q)
             its_total += fp.iterations
@@ -857,6 +860,24 @@ def step_error(t, Q) -> float:
     hist = [(t[-2 - k], np.array([Q[-2 - k]])) for k in range(3)]
     pred = float(_extrapolate(hist, t[-1])[0])
     return 2.0 / 11.0 * abs(Q[-1] - pred) / max(abs(Q[-1]), 1e-300)
+
+
+def after_retry(planned: float, h: float, dt_cap: float, opt: UnsteadyOptions) -> tuple[float, int, float]:
+    """The step after one that converged only at ``h`` (s) of the ``planned`` size: ``(step,
+    steps taken at it, largest step)``. A grown step (above `dt`) that failed: back to the size
+    that succeeded, not below ``dt``, and no growth to the failed size again. A step of ``dt``
+    that converged only shorter: the shorter step, kept (`next_step` grows it again when the
+    error allows), with `UnsteadyOptions.keep_short`, instead of failing at ``dt`` at every step;
+    else ``dt`` again. Measured on the conforming 32 kPa point (top rung, level 0): from 3.15 ms
+    each step of 1e-4 s failed at 1e-4 and 5e-5 s (a channel step whose flux no longer grows with
+    its drop where the throat's shear rate reaches about 1/dt, `UnsteadyFluid._stage`) and
+    converged at 2.5e-5 or 1.25e-5 s, until at 3.32 ms no halving converged; with the shorter
+    step kept the same point ran past 3.9 ms (docs/models/unsteady.md, "Where it fails"). Off by
+    default: the 28 kPa point, kept at its halved steps before the walls' and the penalty's
+    mending, failed at ever shorter ones (the fluid's added mass grows as the step shrinks)."""
+    if planned > opt.dt * (1 + 1e-9):
+        return max(h, opt.dt), 0, max(min(dt_cap, 0.5 * planned), opt.dt)
+    return (h if opt.keep_short else opt.dt), 0, dt_cap  # (the loop keeps dt's count without keep_short)
 
 
 def next_step(
