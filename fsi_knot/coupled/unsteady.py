@@ -645,9 +645,10 @@ def integrate_unsteady(
             else:
                 status = "failed"
                 break
-            if h < planned * (1 - 1e-9) and (planned > opt.dt * (1 + 1e-9) or opt.keep_short):
-                dt_now, since, dt_cap = after_retry(planned, h, dt_cap, opt)
-                log.info("unsteady dp = %g Pa: step %.3g s kept after a retry of %.3g s", dp, dt_now, planned)
+            if h < planned * (1 - 1e-9):
+                dt_now, since, dt_cap = after_retry(planned, h, dt_now, since, dt_cap, opt)
+                if dt_now < planned * (1 - 1e-9):
+                    log.info("unsteady dp = %g Pa: step %.3g s kept after a retry of %.3g s", dp, dt_now, planned)
             net = fp.output[0]
             ufluid.end_step(net.Q)
             its_total += fp.iterations
@@ -862,22 +863,25 @@ def step_error(t, Q) -> float:
     return 2.0 / 11.0 * abs(Q[-1] - pred) / max(abs(Q[-1]), 1e-300)
 
 
-def after_retry(planned: float, h: float, dt_cap: float, opt: UnsteadyOptions) -> tuple[float, int, float]:
-    """The step after one that converged only at ``h`` (s) of the ``planned`` size: ``(step,
-    steps taken at it, largest step)``. A grown step (above `dt`) that failed: back to the size
-    that succeeded, not below ``dt``, and no growth to the failed size again. A step of ``dt``
-    that converged only shorter: the shorter step, kept (`next_step` grows it again when the
-    error allows), with `UnsteadyOptions.keep_short`, instead of failing at ``dt`` at every step;
-    else ``dt`` again. Measured on the conforming 32 kPa point (top rung, level 0): from 3.15 ms
-    each step of 1e-4 s failed at 1e-4 and 5e-5 s (a channel step whose flux no longer grows with
-    its drop where the throat's shear rate reaches about 1/dt, `UnsteadyFluid._stage`) and
-    converged at 2.5e-5 or 1.25e-5 s, until at 3.32 ms no halving converged; with the shorter
-    step kept the same point ran past 3.9 ms (docs/models/unsteady.md, "Where it fails"). Off by
-    default: the 28 kPa point, kept at its halved steps before the walls' and the penalty's
-    mending, failed at ever shorter ones (the fluid's added mass grows as the step shrinks)."""
+def after_retry(
+    planned: float, h: float, dt_now: float, since: int, dt_cap: float, opt: UnsteadyOptions
+) -> tuple[float, int, float]:
+    """The step after one that converged only at ``h`` (s) of the ``planned`` size: ``(step, steps
+    taken at it, largest step)``, from the current ``(dt_now, since, dt_cap)``. A grown step
+    (above `dt`) that failed: back to the size that succeeded, not below ``dt``, and no growth
+    to the failed size again. A step of ``dt`` that converged only shorter: the shorter step,
+    kept (`next_step` grows it again when the error allows), with `UnsteadyOptions.keep_short`,
+    instead of failing at ``dt`` at every step; else ``dt`` again, its count of steps going on.
+    Measured on the conforming 32 kPa point (top rung, level 0): from 3.15 ms each step of 1e-4
+    s failed at 1e-4 and 5e-5 s (a channel step whose flux no longer grows with its drop where
+    the throat's shear rate reaches about 1/dt, `UnsteadyFluid._stage`) and converged at 2.5e-5
+    or 1.25e-5 s, until at 3.32 ms no halving converged; with the shorter step kept the same
+    point ran past 3.9 ms (docs/models/unsteady.md, "Where it fails"). Off by default: the 28
+    kPa point, kept at its halved steps before the walls' and the penalty's mending, failed at
+    ever shorter ones (the fluid's added mass grows as the step shrinks)."""
     if planned > opt.dt * (1 + 1e-9):
         return max(h, opt.dt), 0, max(min(dt_cap, 0.5 * planned), opt.dt)
-    return (h if opt.keep_short else opt.dt), 0, dt_cap  # (the loop keeps dt's count without keep_short)
+    return (h, 0, dt_cap) if opt.keep_short else (dt_now, since, dt_cap)
 
 
 def next_step(

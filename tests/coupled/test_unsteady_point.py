@@ -503,13 +503,14 @@ def test_the_step_after_a_retry():
     """`after_retry`: a grown step (4e-4 s) that converged only at 1e-4 s goes back to that size
     and caps growth below the failed size; one of dt that converged only at dt/4 goes back to dt
     by default and keeps dt/4 with `keep_short`, from which `next_step` grows it again on a
-    relaxation (doubling after `hold` steps, up to dt_max)."""
+    relaxation (doubling after `hold` steps, up to dt_max). Without it the count of steps at dt
+    goes on, as before the retry."""
     opt = us.UnsteadyOptions()
-    assert us.after_retry(4e-4, 1e-4, opt.dt_max, opt) == (pytest.approx(1e-4), 0, pytest.approx(2e-4))
-    assert us.after_retry(4e-4, 2.5e-5, opt.dt_max, opt)[0] == opt.dt  # not below dt
-    assert us.after_retry(opt.dt, opt.dt / 4, opt.dt_max, opt) == (opt.dt, 0, opt.dt_max)
+    assert us.after_retry(4e-4, 1e-4, 4e-4, 3, opt.dt_max, opt) == (pytest.approx(1e-4), 0, pytest.approx(2e-4))
+    assert us.after_retry(4e-4, 2.5e-5, 4e-4, 3, opt.dt_max, opt)[0] == opt.dt  # not below dt
+    assert us.after_retry(opt.dt, opt.dt / 4, opt.dt, 5, opt.dt_max, opt) == (opt.dt, 5, opt.dt_max)
     keep = us.UnsteadyOptions(keep_short=True)
-    h, since, cap = us.after_retry(keep.dt, keep.dt / 4, keep.dt_max, keep)
+    h, since, cap = us.after_retry(keep.dt, keep.dt / 4, keep.dt, 5, keep.dt_max, keep)
     assert (h, since, cap) == (keep.dt / 4, 0, keep.dt_max)
     t, Q, sizes = [], [], []
     for _ in range(80):
