@@ -69,12 +69,8 @@ def test_the_fluid_sees_the_membrane_s_gap(shape, model, q):
     assert np.max(np.abs(fluid_gap - membrane_gap)) <= 1e-3 * channel.height
 
 
-def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibrium():
-    """A solve that does not get past 1e-3 of its load increment reports the residual of the
-    state it started from (`MembraneResult.start_residual`): at the Newton tolerance when nothing
-    moved since that state converged; of order one when the wall the membrane presses on moved
-    into it (the failure mode of a coupled iterate whose compliant walls moved: the load is then
-    not the cause). Here no continuation step is allowed, so the solve fails at its start."""
+def conforming_neo_hookean():
+    """A fresh neo-Hookean membrane over the conforming floor (the tests below change its state)."""
     channel = Channel(shape="conforming")
     solver = S.MembraneSolver(
         S.window_mesh(A, A, 0),
@@ -82,6 +78,16 @@ def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibri
         eps_gap=EPS,
         lower_depth=S.channel_depth(channel, "lower"),
     )
+    return channel, solver
+
+
+def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibrium():
+    """A solve that does not get past 1e-3 of its load increment reports the residual of the
+    state it started from (`MembraneResult.start_residual`): at the Newton tolerance when nothing
+    moved since that state converged; of order one when the wall the membrane presses on moved
+    into it (the failure mode of a coupled iterate whose compliant walls moved: the load is then
+    not the cause). Here no continuation step is allowed, so the solve fails at its start."""
+    channel, solver = conforming_neo_hookean()
     assert solver.solve(3e4).converged and np.isnan(solver.solve(3e4).start_residual)
     solver.max_steps = 0
     still = solver.solve(3e4)
@@ -97,13 +103,7 @@ def test_a_restored_state_keeps_the_penalty_it_was_in_equilibrium_with():
     equilibrium again: `restore` puts back the penalty with the state. With the stiffer penalty
     the restored state's residual was of order one (a retried step's membrane took no load step,
     its start at 70 times the load's residual)."""
-    channel = Channel(shape="conforming")
-    solver = S.MembraneSolver(
-        S.window_mesh(A, A, 0),
-        Membrane(model="neo-hookean"),
-        eps_gap=EPS,
-        lower_depth=S.channel_depth(channel, "lower"),
-    )
+    channel, solver = conforming_neo_hookean()
     solver.contact_load_scale = 4e4
     first = solver.solve(4e4)
     assert first.converged and first.max_penetration > 0  # in contact: the penalty acts
