@@ -33,6 +33,13 @@ inertia of a backward-differentiation step (`forms.bdf_inertia`):
   constraint lets it be (a port assumption, like the developed outflow). The start-up test uses
   do-nothing ports, whose transient profile is not the Stokes one. A velocity inlet
   (``inflow``) serves the benchmark (DFG 2D-2).
+* **Convection** (`NSTimeOptions.convection`): "implicit" carries momentum with the step's own
+  velocity (a nonlinear step); "extrapolated" with ``(1 + omega) u^n - omega u^{n-1}`` (omega =
+  dt/dt_prev; ``u^n`` at a start), an Oseen step: linear in the new state, still second order
+  (tested against the implicit step on a flow whose convection matters), and with a symmetric
+  part ``rho a_0 M + K`` (plus port terms) that stays positive definite at any shear rate, where
+  the implicit step's ``+ sym C(u)`` loses definiteness once the shear rate reaches about
+  ``3/(2 dt)`` and its flux response can vanish (docs/models/unsteady.md, "Where it fails").
 * **Newton per step** from a predictor (linear extrapolation of the last two steps), to
   ``max(rtol, step_rtol x the step's first residual)`` (relative to ``|F(0)|``, as the steady
   residual), at most ``max_it`` iterations. The factors (`NSOptions.factors`, default "kept"
@@ -83,12 +90,19 @@ class NSTimeOptions:
     # the exact Jacobian assembled and factorised at every iteration (`NSOptions.factors` says how)
     jacobian: str = "chord"
     chord_rate: float = 0.3
+    # the velocity that carries momentum in a step's convective term: "implicit" the step's own
+    # (a nonlinear step, solved by Newton); "extrapolated" the second-order extrapolation of the
+    # last two steps, ``(1 + omega) u^n - omega u^{n-1}`` (``u^n`` after a start; omega = dt/dt_prev),
+    # which makes the step linear (an Oseen problem: one solve, no fold; module docstring)
+    convection: str = "implicit"
 
     def __post_init__(self):
         if self.order not in (1, 2):
             raise ValueError(f"order = {self.order!r}: 1 or 2")
         if self.jacobian not in ("chord", "newton"):
             raise ValueError(f"jacobian = {self.jacobian!r}: 'chord' or 'newton'")
+        if self.convection not in ("implicit", "extrapolated"):
+            raise ValueError(f"convection = {self.convection!r}: 'implicit' or 'extrapolated'")
         if not 0 < self.chord_rate < 1:
             raise ValueError(f"chord_rate = {self.chord_rate}: in (0, 1)")
         if not (0 < self.rtol < 1 and 0 < self.step_rtol < 1):
@@ -189,7 +203,9 @@ class UnsteadyChannel(NSChannel):
         self._w_hist = (dolfinx.fem.Function(self.W), dolfinx.fem.Function(self.W))  # w^n, w^{n-1}
         self.mesh_velocity = dolfinx.fem.Function(vector_space(mesh, "Lagrange", 1))
         hist = tuple(ufl.split(h)[0] for h in self._w_hist)
-        return u - self.mesh_velocity, forms.bdf_inertia(u, hist, self._a, v, self.density)
+        self._w_ext = dolfinx.fem.Function(self.W)  # the extrapolated state ("extrapolated" convection)
+        carrier = ufl.split(self._w_ext)[0] if self.topt.convection == "extrapolated" else u
+        return carrier - self.mesh_velocity, forms.bdf_inertia(u, hist, self._a, v, self.density)
 
     # ---- the history ------------------------------------------------------------------------------
     def start(self, t: float = 0.0, dp: float | None = None) -> None:
@@ -197,6 +213,7 @@ class UnsteadyChannel(NSChannel):
         step is BDF1. ``dp``: the pressure drop the state belongs to (default: the last one)."""
         self._w_hist[0].x.array[:] = self.w.x.array
         self._w_hist[1].x.array[:] = self.w.x.array
+        self._w_ext.x.array[:] = self.w.x.array
         self._x_hist = [self.mesh.geometry.x[:, : self._gdim].copy(), None]
         self._dt_prev = None
         self._between_steps()
@@ -249,10 +266,9 @@ class UnsteadyChannel(NSChannel):
         self._flow_side = (1 if Q > 0 else -1) if Q != 0.0 else None
         self._dp_start = abs(self._dp)
         w_n, w_nm1 = (h.x.array for h in self._w_hist)
-        if self.topt.extrapolate and self._dt_prev is not None:
-            self.w.x.array[:] = w_n + (dt / self._dt_prev) * (w_n - w_nm1)
-        else:
-            self.w.x.array[:] = w_n
+        extrapolated = w_n + (dt / self._dt_prev) * (w_n - w_nm1) if self._dt_prev is not None else w_n
+        self._w_ext.x.array[:] = extrapolated
+        self.w.x.array[:] = extrapolated if self.topt.extrapolate else w_n
         self._update_mesh_velocity()
 
     def _step_tolerance(self, dp: float) -> float:
@@ -483,14 +499,16 @@ class UnsteadyChannel(NSChannel):
         """``|F|/|F(0)|`` of the STEADY residual (no inertia, no mesh velocity) at the current
         state for the drop ``dp``: how far the state is from a steady solution."""
         a = tuple(float(c.value) for c in self._a)
-        wm = self.mesh_velocity.x.array.copy()
+        wm, w_ext = self.mesh_velocity.x.array.copy(), self._w_ext.x.array.copy()
         self._set_coefficients(0.0, 0.0, 0.0)
         self.mesh_velocity.x.array[:] = 0.0
+        self._w_ext.x.array[:] = self.w.x.array  # the state's own convection
         try:
             return self._residual(float(dp))
         finally:
             self._set_coefficients(*a)
             self.mesh_velocity.x.array[:] = wm
+            self._w_ext.x.array[:] = w_ext
 
     @property
     def dt_last(self) -> float | None:

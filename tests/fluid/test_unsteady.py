@@ -11,6 +11,8 @@
   the series solution while the flow still goes forward and after it turns.
 * The chord iteration (the Jacobian of an earlier iteration) gives the steps of Newton's method
   to the step tolerance.
+* The extrapolated convection (a linear step) is second order in time too, on a flow whose
+  convection matters: its difference from the implicit step falls fourfold per halved step.
 * DFG 2D-2 (Schäfer & Turek 1996, Re = 100): Strouhal number, maximum drag and lift inside the
   published intervals (slow).
 """
@@ -266,6 +268,39 @@ def test_chord_iteration_gives_the_newton_steps_to_the_step_tolerance():
     assert np.allclose(out["chord"][0], out["newton"][0], rtol=1e-10, atol=0)
     assert out["newton"][2] == 0 and out["chord"][2] > 0
     assert 2 * out["chord"][1] <= out["newton"][1], (out["chord"][1:], out["newton"][1:])
+
+
+def test_extrapolated_convection_is_second_order_in_time():
+    """The asymmetric constriction, from rest, its drop ramped smoothly (sin²) over 0.5 H²/nu to
+    Re ~ 100, Q at the ramp's end: the steps with the extrapolated convecting velocity
+    (`NSTimeOptions.convection`) and the implicit ones, both BDF2, differ by O(dt²) (measured
+    0.968, 0.246, 0.062 at 10, 20, 40 steps: ratios 3.93, 3.97; the first-order extrapolation
+    ``u^n`` gives ratios near 2), and the linear step takes at most 3 Newton iterations."""
+    with gb.session():
+        tm = gb.constricted_channel(fall=0.3, size=0.08)
+    mesh, ft = dolfinx_mesh(tm)
+    args = (mesh, ft, gb.INLET, gb.OUTLET, [gb.WALL], 1.0, 1.0, NSOptions(backflow=1.0))
+    stokes = ChannelNavierStokes(*args)
+    dp = 100.0 / stokes.stokes(1.0).Q_out
+    stokes.destroy()
+    T = 0.5
+    drop = lambda t: dp * math.sin(0.5 * math.pi * min(t / T, 1.0)) ** 2
+    diff = []
+    for n in (10, 20, 40):
+        Q = {}
+        for conv in ("implicit", "extrapolated"):
+            opts = NSTimeOptions(convection=conv, jacobian="newton", step_rtol=1e-10, rtol=1e-12, max_it=30)
+            ch = UnsteadyChannel(*args, opts)
+            h = ch.run(drop, T / n, n)
+            assert not h.failed
+            Q[conv] = h.Q_out[-1]
+            if conv == "extrapolated":
+                assert h.newton_iterations.max() <= 3, h.newton_iterations
+            ch.destroy()
+        diff.append(abs(Q["extrapolated"] - Q["implicit"]))
+    ratios = [diff[i] / diff[i + 1] for i in range(2)]
+    assert diff[-1] < 1e-3 * Q["implicit"], diff
+    assert min(ratios) > 3.5, (diff, ratios)
 
 
 # ---- DFG 2D-2 ------------------------------------------------------------------------------------
