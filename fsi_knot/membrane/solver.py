@@ -68,6 +68,8 @@ from .laws import DEFAULT_PENALTY, MembraneLaw, membrane_law
 from .window import DEFAULT_LEVEL, cells_per_side, check_window
 
 log = logging.getLogger(__name__)
+#: SNES converged reasons by value (the membrane's failure messages name the last one)
+_SNES_REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if not k.startswith("_") and isinstance(v, int)}
 
 # DEFAULT_PENALTY, the interior-penalty parameter alpha, now lives with the laws (imported above)
 #: residual gap fraction kept open by the contact bounds: the scene default (`Numerics.eps_gap`)
@@ -618,6 +620,7 @@ class MembraneSolver:
         loaded = bool(np.any(q0) or np.any(n0))
         homogeneous = self._zeta_norm(x) == 0.0 and not self.comm.allreduce(loaded, op=MPI.LOR)
         its = rejected = steps = 0
+        last_reason = 0
         lam, dlam = 0.0, 1.0
         history = [(0.0, x.copy())]
         x_lin = None
@@ -646,6 +649,9 @@ class MembraneSolver:
             self.snes.solve(None, guess)
             n_it, reason = self.snes.getIterationNumber(), self.snes.getConvergedReason()
             its += n_it
+            last_reason = reason
+            if reason == PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE and self._grow_workspace():
+                continue  # the same increment again, its factorisation with more workspace
             ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
             log.debug("membrane step lam=%.4g its=%d reason=%d", lam_try, n_it, reason)
             if ok:
@@ -674,13 +680,42 @@ class MembraneSolver:
         self._accept(lam, q0, n0)
         if not converged and self.comm.rank == 0:
             log.warning(
-                "membrane: Newton failed to reach the target load (fraction %.3g after %d steps, %d rejected%s)",
+                "membrane: Newton failed to reach the target load (fraction %.3g after %d steps, %d rejected%s; "
+                "the last Newton run: %s)",
                 lam,
                 steps,
                 rejected,
                 "" if math.isnan(start) else f"; the start's residual {start:.2g} of the reference",
+                _SNES_REASONS.get(last_reason, str(last_reason)),
             )
         return dataclasses.replace(self._result(its, steps, rejected, converged, lam, t0), start_residual=start)
+
+    def _mumps_error(self) -> int:
+        """INFOG(1) of the last MUMPS factorisation of the Newton system (0: none or not MUMPS)."""
+        pc = self.snes.getKSP().getPC()
+        if pc.getFactorSolverType() != "mumps":
+            return 0
+        return int(pc.getFactorMatrix().getMumpsInfog(1))
+
+    def _grow_workspace(self) -> bool:
+        """After a failed linear solve: when MUMPS ran out of workspace (INFOG(1) = -8, -9, -11,
+        -14: the analysis' estimate, made once for the sparsity pattern, is exceeded by the pivots
+        a stiffer contact penalty delays), double its allowance (ICNTL(14), percent over the
+        estimate) and say so; at most `WORKSPACE_RAISES` times per solver. False: nothing to
+        grow (another failure, or raised often enough)."""
+        code = self._mumps_error()
+        if code not in (-8, -9, -11, -14) or self._workspace_raises >= self.WORKSPACE_RAISES:
+            return False
+        F = self.snes.getKSP().getPC().getFactorMatrix()
+        pct = 2 * max(int(F.getMumpsIcntl(14)), 20)
+        F.setMumpsIcntl(14, pct)
+        self._workspace_raises += 1
+        log.info("membrane: MUMPS workspace too small (INFOG(1) = %d); ICNTL(14) raised to %d %%", code, pct)
+        return True
+
+    #: how often a solver may double its MUMPS workspace allowance (`_grow_workspace`)
+    WORKSPACE_RAISES = 5
+    _workspace_raises = 0
 
     def _clip(self, x: PETSc.Vec) -> None:
         """Keep a predicted state's nodes off the walls: each ζ dof within the gap line above its

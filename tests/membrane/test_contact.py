@@ -115,3 +115,47 @@ def test_a_restored_state_keeps_the_penalty_it_was_in_equilibrium_with():
     solver.max_steps = 0  # the solve fails at its start and reports that start's residual
     again = solver.solve(4e4)
     assert not again.converged and again.start_residual < 1e-6
+
+
+class _FailingOnce:
+    """A stand-in for a membrane's SNES whose first solve reports a failed linear solve at its
+    first iteration (as a MUMPS factorisation out of workspace does); the rest is the real SNES."""
+
+    def __init__(self, snes):
+        self._snes, self.state = snes, "fresh"
+
+    def __getattr__(self, name):
+        return getattr(self._snes, name)
+
+    def solve(self, b, x):
+        if self.state == "fresh":
+            self.state = "failed"  # nothing solved
+            return
+        self.state = "solved"
+        self._snes.solve(b, x)
+
+    def getConvergedReason(self):
+        return -3 if self.state == "failed" else self._snes.getConvergedReason()  # DIVERGED_LINEAR_SOLVE
+
+    def getIterationNumber(self):
+        return 0 if self.state == "failed" else self._snes.getIterationNumber()
+
+
+def test_a_factorisation_out_of_workspace_is_retried_with_more_not_cut():
+    """MUMPS reuses the analysis of the first Jacobian's pattern; a stiffer penalty's delayed
+    pivots can exceed its workspace estimate (INFOG(1) = -9: measured on the conforming 32 kPa
+    unsteady point, where every later Newton run failed at its first factorisation and the
+    continuation cut its increment to 3e-8 of the load). The solver doubles the allowance
+    (ICNTL(14)) and takes the same increment again: the solve converges with no rejected step,
+    where cutting the increment would reject one."""
+    _, solver = conforming_neo_hookean()
+    assert solver.solve(1e4).converged  # the factor matrix exists
+    F = solver.snes.getKSP().getPC().getFactorMatrix()
+    before = int(F.getMumpsIcntl(14))
+    fake = solver.snes = _FailingOnce(solver.snes)
+    solver._mumps_error = lambda: -9 if fake.state == "failed" else 0
+    res = solver.solve(2e4)
+    assert fake.state == "solved"
+    assert res.converged and res.rejected_steps == 0, res
+    assert solver._workspace_raises == 1
+    assert int(F.getMumpsIcntl(14)) == 2 * max(before, 20)
