@@ -69,7 +69,9 @@ from .window import DEFAULT_LEVEL, cells_per_side, check_window
 
 log = logging.getLogger(__name__)
 #: SNES converged reasons by value (the membrane's failure messages name the last one)
-_SNES_REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if not k.startswith("_") and isinstance(v, int)}
+_SNES_REASONS = {
+    v: k for k, v in vars(PETSc.SNES.ConvergedReason).items() if not k.startswith("_") and isinstance(v, int)
+}
 
 # DEFAULT_PENALTY, the interior-penalty parameter alpha, now lives with the laws (imported above)
 #: residual gap fraction kept open by the contact bounds: the scene default (`Numerics.eps_gap`)
