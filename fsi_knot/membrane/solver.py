@@ -622,7 +622,7 @@ class MembraneSolver:
         loaded = bool(np.any(q0) or np.any(n0))
         homogeneous = self._zeta_norm(x) == 0.0 and not self.comm.allreduce(loaded, op=MPI.LOR)
         its = rejected = steps = 0
-        last_reason = 0
+        last_reason, renewed = 0, False
         lam, dlam = 0.0, 1.0
         history = [(0.0, x.copy())]
         x_lin = None
@@ -652,8 +652,11 @@ class MembraneSolver:
             n_it, reason = self.snes.getIterationNumber(), self.snes.getConvergedReason()
             its += n_it
             last_reason = reason
-            if reason == PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE and self._grow_workspace():
-                continue  # the same increment again, its factorisation with more workspace
+            failed_solve = reason == PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE
+            if failed_solve and not renewed and self._renew_factorisation():
+                renewed = True
+                continue  # the same increment again, its factorisation analysed afresh
+            renewed = False
             ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
             log.debug("membrane step lam=%.4g its=%d reason=%d", lam_try, n_it, reason)
             if ok:
@@ -699,25 +702,26 @@ class MembraneSolver:
             return 0
         return int(pc.getFactorMatrix().getMumpsInfog(1))
 
-    def _grow_workspace(self) -> bool:
+    def _renew_factorisation(self) -> bool:
         """After a failed linear solve: when MUMPS ran out of workspace (INFOG(1) = -8, -9, -11,
-        -14: the analysis' estimate, made once for the sparsity pattern, is exceeded by the pivots
-        a stiffer contact penalty delays), double its allowance (ICNTL(14), percent over the
-        estimate) and say so; at most `WORKSPACE_RAISES` times per solver. False: nothing to
-        grow (another failure, or raised often enough)."""
+        -14), drop the factorisation so that the next one analyses the current Jacobian afresh
+        and say so. The analysis (its pivot order and workspace estimate, which depend on the
+        matrix' values) is otherwise made once, for the first Jacobian, and a stiffer contact
+        penalty's delayed pivots exceed it: doubling the allowance (ICNTL(14)) five times did not
+        help on the conforming 32 kPa point, a fresh analysis did. False: another failure."""
         code = self._mumps_error()
-        if code not in (-8, -9, -11, -14) or self._workspace_raises >= self.WORKSPACE_RAISES:
+        if code not in (-8, -9, -11, -14):
             return False
-        F = self.snes.getKSP().getPC().getFactorMatrix()
-        pct = 2 * max(int(F.getMumpsIcntl(14)), 20)
-        F.setMumpsIcntl(14, pct)
-        self._workspace_raises += 1
-        log.info("membrane: MUMPS workspace too small (INFOG(1) = %d); ICNTL(14) raised to %d %%", code, pct)
+        pc = self.snes.getKSP().getPC()
+        pc.reset()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        self.factorisations_renewed += 1
+        log.info("membrane: MUMPS workspace too small (INFOG(1) = %d); the factorisation is analysed afresh", code)
         return True
 
-    #: how often a solver may double its MUMPS workspace allowance (`_grow_workspace`)
-    WORKSPACE_RAISES = 5
-    _workspace_raises = 0
+    #: how often the solver analysed its factorisation afresh (`_renew_factorisation`)
+    factorisations_renewed = 0
 
     def _clip(self, x: PETSc.Vec) -> None:
         """Keep a predicted state's nodes off the walls: each ζ dof within the gap line above its

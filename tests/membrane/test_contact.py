@@ -141,21 +141,22 @@ class _FailingOnce:
         return 0 if self.state == "failed" else self._snes.getIterationNumber()
 
 
-def test_a_factorisation_out_of_workspace_is_retried_with_more_not_cut():
-    """MUMPS reuses the analysis of the first Jacobian's pattern; a stiffer penalty's delayed
-    pivots can exceed its workspace estimate (INFOG(1) = -9: measured on the conforming 32 kPa
-    unsteady point, where every later Newton run failed at its first factorisation and the
-    continuation cut its increment to 3e-8 of the load). The solver doubles the allowance
-    (ICNTL(14)) and takes the same increment again: the solve converges with no rejected step,
-    where cutting the increment would reject one."""
+def test_a_factorisation_out_of_workspace_is_analysed_afresh_not_cut():
+    """MUMPS keeps the analysis of the first Jacobian (pivot order, workspace estimate); a
+    stiffer penalty's delayed pivots can exceed it (INFOG(1) = -9: measured on the conforming
+    32 kPa unsteady point, where every later Newton run failed at its first factorisation and the
+    continuation cut its increment to 3e-8 of the load, while a fresh solver took the same load
+    in one increment). The solver drops the factorisation, so that the next is analysed afresh,
+    and takes the same increment again: the solve converges with no rejected step (cutting the
+    increment rejects one) on a new factor matrix."""
     _, solver = conforming_neo_hookean()
     assert solver.solve(1e4).converged  # the factor matrix exists
-    F = solver.snes.getKSP().getPC().getFactorMatrix()
-    before = int(F.getMumpsIcntl(14))
+    pc = solver.snes.getKSP().getPC()
+    old = pc.getFactorMatrix()  # held: the new factor matrix cannot take its address
     fake = solver.snes = _FailingOnce(solver.snes)
     solver._mumps_error = lambda: -9 if fake.state == "failed" else 0
     res = solver.solve(2e4)
     assert fake.state == "solved"
     assert res.converged and res.rejected_steps == 0, res
-    assert solver._workspace_raises == 1
-    assert int(F.getMumpsIcntl(14)) == 2 * max(before, 20)
+    assert solver.factorisations_renewed == 1
+    assert pc.getFactorMatrix().handle != old.handle and pc.getFactorSolverType() == "mumps"
