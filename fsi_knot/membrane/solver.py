@@ -712,10 +712,7 @@ class MembraneSolver:
         code = self._mumps_error()
         if code not in (-8, -9, -11, -14):
             return False
-        pc = self.snes.getKSP().getPC()
-        pc.reset()
-        pc.setType("lu")
-        pc.setFactorSolverType("mumps")
+        self.snes.getKSP().getPC().reset()  # keeps its type and factor solver (`_build_snes`)
         self.factorisations_renewed += 1
         log.info("membrane: MUMPS workspace too small (INFOG(1) = %d); the factorisation is analysed afresh", code)
         return True
