@@ -71,6 +71,11 @@ class CouplingOptions:
         it again half-way back to the last iterate that succeeded, at most ``retreats`` times;
         0 fails the point at the first failure. A box-bounded iterate stays admissible, since
         the segment between two admissible iterates is.
+    restart_growth : IQN-ILS: when an iteration's residual exceeds ``restart_growth`` times the
+        point's first one, the columns reused from earlier points are dropped (they describe maps
+        the point has left: the updates they gave made it worse) and the point goes on with its
+        own; 0 never drops them. (Relative to the first residual, not the smallest: a quasi-Newton
+        residual may rise a little near convergence, with columns that serve.)
     """
 
     method: str = _NUMERICS.coupling
@@ -85,6 +90,7 @@ class CouplingOptions:
     floor: float = 1e-3
     floor_q: float = 1e-4
     retreats: int = 2
+    restart_growth: float = 0.0
 
     def __post_init__(self):
         for name, key in (
@@ -99,6 +105,8 @@ class CouplingOptions:
             raise InputError(f"coupling filter_kind = {self.filter_kind!r}: must be 'max' or 'column'")
         if not (isinstance(self.retreats, int) and self.retreats >= 0):
             raise InputError(f"coupling retreats = {self.retreats!r}: must be an integer >= 0")
+        if not (self.restart_growth == 0 or self.restart_growth >= 1):
+            raise InputError(f"coupling restart_growth = {self.restart_growth!r}: 0 (off) or >= 1")
 
     @classmethod
     def from_numerics(cls, numerics: Numerics) -> "CouplingOptions":
@@ -124,6 +132,10 @@ class Accelerator:
 
     def update(self, x: np.ndarray, x_tilde: np.ndarray) -> np.ndarray:
         return x + self.omega * (x_tilde - x)
+
+    def drop_reused(self) -> bool:
+        """Forget what was learnt at earlier points; whether there was anything to forget."""
+        return False
 
 
 class Aitken(Accelerator):
@@ -188,6 +200,12 @@ class IQNILS(Accelerator):
         Q, R = qr
         c = np.linalg.solve(R, -(Q.T @ r))
         return x_tilde + W @ c
+
+    def drop_reused(self) -> bool:
+        if not any(self._V[:-1]):
+            return False
+        self._V, self._W = self._V[-1:], self._W[-1:]
+        return True
 
     @property
     def columns(self) -> int:
@@ -301,6 +319,9 @@ def solve_fixed_point(
         history.append(rec)
         if callback:
             callback(rec)
+        growth = options.restart_growth
+        if growth and k > 1 and res > growth * history[0].residual and accelerator.drop_reused():
+            log.debug("coupling iteration %d: residual %.2e grew; columns of earlier points dropped", k, res)
         if res < options.tol and (dq < options.tol or res < 1e-2 * options.tol) and (accept is None or accept(out)):
             return result(x_tilde, True, k, "converged")
         w = options.stall_window

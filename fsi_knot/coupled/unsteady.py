@@ -153,6 +153,9 @@ class UnsteadyOptions:
     # 1e-3, Q the same to 2e-6. The filter relative to the largest column (QR1) drops the small
     # columns of a step's last iterations, which a stiff sequence needs (test_accelerators)
     filter_eps: float = 1e-3
+    # IQN-ILS: a step whose residual grows past restart_growth times its first one drops
+    # the columns reused from earlier steps (`CouplingOptions.restart_growth`; 0: never)
+    restart_growth: float = 0.0
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
     # a step of dt that converged only shorter: keep the shorter step (True) or go back to dt at
     # the next step (`after_retry`); off until measured on the points the default got through
@@ -581,6 +584,7 @@ def integrate_unsteady(
         filter_kind="column",
         stall_window=0,
         retreats=1,
+        restart_growth=opt.restart_growth,
     )
     accelerator = make_accelerator(copt)
     steady_fluid = junction.fluid

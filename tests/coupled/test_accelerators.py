@@ -104,6 +104,46 @@ def test_the_column_filter_keeps_the_small_columns_a_step_needs_to_converge():
         CouplingOptions(filter_kind="qr3")
 
 
+def _unrelated_points(restart_growth, points=4, n=40, trial=0):
+    """Convergence and iterations of consecutive points whose linear maps share their spectrum
+    (three unstable modes, -3, 2 and -1.5) but not their eigenvectors: the columns reused from
+    one point describe a map the next one does not have (an unsteady step after the flow moved)."""
+    rng = np.random.default_rng(0)
+    lam = np.concatenate([[-3.0, 2.0, -1.5], rng.uniform(-0.5, 0.5, n - 3)])
+    opt = CouplingOptions(
+        method="iqn-ils",
+        tol=1e-8,
+        max_iterations=40,
+        reuse=5,
+        filter_eps=1e-3,
+        filter_kind="column",
+        stall_window=0,
+        restart_growth=restart_growth,
+    )
+    acc, out = make_accelerator(opt), []
+    for k in range(points):
+        r = np.random.default_rng(10 + k + 100 * trial)
+        Qm, _ = np.linalg.qr(r.standard_normal((n, n)))
+        A, b = (Qm * lam) @ Qm.T, r.standard_normal(n)
+        res = solve_fixed_point(lambda x, A=A, b=b: (A @ x + b, float(np.sum(A @ x + b)), None), np.zeros(n), acc, opt)
+        assert not res.converged or np.allclose(res.x, np.linalg.solve(np.eye(n) - A, b), rtol=1e-6)
+        out.append((res.converged, res.iterations))
+    return out
+
+
+def test_columns_of_another_map_are_dropped_when_the_residual_grows():
+    """With the reused columns the third point's first update more than doubles the residual
+    and the point does not converge in 40 iterations (in 5 of 6 draws); dropping them there
+    converges every point, within 30 iterations, where a fresh point takes about 20."""
+    kept = [_unrelated_points(0.0, trial=t) for t in range(6)]
+    dropped = [_unrelated_points(2.0, trial=t) for t in range(6)]
+    assert sum(not ok for pts in kept for ok, _ in pts) >= 4
+    assert all(ok and its <= 30 for pts in dropped for ok, its in pts)
+    assert [pts[0] for pts in kept] == [pts[0] for pts in dropped]  # nothing to drop at the first point
+    with pytest.raises(InputError, match="restart_growth"):
+        CouplingOptions(restart_growth=0.5)
+
+
 def test_nonlinear_membrane_like_problem_with_bounds():
     """zeta = c q^(1/3) with q falling as the gap closes; bounded by the wall (1 - eps) h."""
     h, eps = 1.0, 1e-2
