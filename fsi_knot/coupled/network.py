@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..core.errors import InputError
+from ..core.errors import InputError, SolverError
 from ..core.knots import Knot
 from ..core.params import Device, Fluid
 from ..fluid.duct import duct_resistance
@@ -198,9 +198,18 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
             break
         a, b = a - step, a
         step *= 2
+    # no such flow is a failed solve, not bad input: the meshed parts' laws come from a coupling
+    # iterate (a channel's staged step), which may ask for what no flow through the chain gives
     if not (f(a) <= 0 <= f(b)):
-        raise InputError(f"dp = {dp:g} Pa: no flow through the compliant-wall chain matches it")
+        raise SolverError(f"dp = {dp:g} Pa: no flow through the compliant-wall chain matches it")
     Q = brentq(f, a, b, xtol=1e-16, rtol=1e-13, maxiter=200)
-    _, ports = walk(Q)
+    p_in, ports = walk(Q)
+    # brentq's "root" may be where a segment leaves its table (f jumps to inf there): the chain's
+    # drop then falls short of dp (or the walk fails just beyond)
+    if ports is None or not abs(p_in - target) <= 1e-6 * max(abs(target), abs(dp)):
+        raise SolverError(
+            f"dp = {dp:g} Pa: no flow through the compliant-wall chain matches it (Q = {Q:.3g} m^3/s takes a "
+            "straight segment out of its table)"
+        )
     shift = -p0
     return Q, [(pi + shift, po + shift) for pi, po in ports]

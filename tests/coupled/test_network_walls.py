@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from fsi_knot.core.errors import InputError, SolverError
 from fsi_knot.core.knots import Knot
 from fsi_knot.core.params import Channel, Fluid, Membrane, Tube, Walls
 from fsi_knot.core.scene import Scene
@@ -244,3 +245,31 @@ def test_a_segments_outlet_end_stays_where_it_is_whichever_way_the_flow_runs(net
     assert back == pytest.approx(-float(seg.flow(5e3, 15e3)), rel=1e-12)
     assert back != pytest.approx(-float(seg.flow(5e3, 20e3)), rel=1e-3)  # the gauge matters
     assert seg.drop(back, 20e3) == pytest.approx(-5e3, rel=1e-9)
+
+
+class _BoundedSegment:
+    """A straight length whose drop is linear up to |Q| = Q_max and leaves its table beyond (as a
+    `StraightSegment` does for a trial flow far too large)."""
+
+    def __init__(self, R, Q_max):
+        self.R, self.Q_max = R, Q_max
+
+    def drop(self, Q, p):
+        if abs(Q) > self.Q_max:
+            raise InputError(f"Q = {Q:g} beyond the table")
+        return Q * self.R
+
+
+def test_a_chain_no_flow_matches_is_a_failed_solve():
+    """Where the flow the drop asks for lies beyond a segment's table, the root of the chain is
+    the table's edge (the walk jumps to inf there): a `SolverError` that the coupled point
+    records (and the unsteady step retries), not a TypeError, and not an InputError (exit 2) an
+    hour into a solve. The same drop within the table is solved."""
+    Rt, Rs = 1e11, 2e11
+    seg = _BoundedSegment(Rs, Q_max=1e-7)
+    net = JunctionNetwork(R_tube=Rt, R_straight_upper=Rs, R_straight_lower=Rs, segments=(seg, seg))
+    total = 4 * Rt + 4 * Rs + 3e10 + 6e10
+    ok = net.solve(0.5e-7 * total, 3e10, 6e10)
+    assert ok.Q == pytest.approx(0.5e-7, rel=1e-9)
+    with pytest.raises(SolverError, match="no flow through the compliant-wall chain"):
+        net.solve(2e-7 * total, 3e10, 6e10)
