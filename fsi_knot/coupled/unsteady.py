@@ -154,8 +154,12 @@ class UnsteadyOptions:
     # columns of a step's last iterations, which a stiff sequence needs (test_accelerators)
     filter_eps: float = 1e-3
     # IQN-ILS: a step whose residual grows past restart_growth times its first one drops
-    # the columns reused from earlier steps (`CouplingOptions.restart_growth`; 0: never)
-    restart_growth: float = 0.0
+    # the columns reused from earlier steps (`CouplingOptions.restart_growth`; 0: never). Measured
+    # from archive/top_rung.h5 (docs/models/unsteady.md, "Where it fails"): the conforming 28 kPa
+    # point from its last step, 100 steps of 1e-4 s in 770 coupling iterations against 932, none
+    # retried either way, the same stationary mean; the 32 kPa ramp (extrapolated convection) to
+    # 2.6 ms in 26 steps, none retried, 346 iterations, against 31 steps, 10 retried, 692
+    restart_growth: float = 2.0
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
     # a step of dt that converged only shorter: keep the shorter step (True) or go back to dt at
     # the next step (`after_retry`); off until measured on the points the default got through
