@@ -56,12 +56,7 @@ a = ap.parse_args()
 if MPI.COMM_WORLD.size != 1:
     ap.error("serial only (the spectra use a scipy LU)")
 
-handler = logging.StreamHandler()
-handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s"))
-log = logging.getLogger("fsi_knot")
-log.handlers[:] = [handler]
-log.setLevel(logging.WARNING)
-log.propagate = False
+logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s: %(message)s")  # as the CLI does
 
 spec = load_study(a.study).runs[0]
 copy = Path(tempfile.mkdtemp()) / "seed.h5"  # the writer may touch the file it reads
