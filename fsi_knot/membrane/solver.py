@@ -20,7 +20,8 @@ whatever the units and thickness.
 Nonlinear solve: PETSc SNES (Newton with backtracking line search, MUMPS LU). Contact with the
 channel walls is a penalty on the exact gap at the deformed surface's actual position
 (`fsi_knot.membrane.contact`), with its semi-smooth linearisation. Load continuation
-``q(λ) = q_prev + λ (q_target - q_prev)`` with adaptive steps (a step is cut by 4 when Newton
+``q(λ) = q_prev + λ (q_target - q_prev)``, the walls' motion and the contact penalty going along
+from the state's to the targets' (docs/models/membrane.md, "Contact"), with adaptive steps (a step is cut by 4 when Newton
 fails, grown when it converges quickly); a cold start begins at the load where the linear
 deflection is about one thickness and predicts each next state by power-law scaling of the last
 one (ζ ∝ λ^p, u ∝ λ^2p, p measured on the path). Newton stops when the residual is below
@@ -272,8 +273,13 @@ class MembraneSolver:
             dxc = ufl.dx(metadata={"quadrature_degree": SAMPLE_DEGREE})
             # each wall's own motion away from the membrane plane (compliant walls; m), at the
             # reference point X (it varies over the window's width, u over a fraction of it)
+            # (the target motion is `wall_motion`, set by the caller; the forms see `_motion`,
+            # which a solve's continuation takes from the motion its state is in equilibrium
+            # with, `_motion_done`, to the target together with the load)
             self.wall_motion = {w.side: dolfinx.fem.Function(self.Vz) for w in self.walls}
-            motions = [self.wall_motion[w.side] for w in self.walls]
+            self._motion = {w.side: dolfinx.fem.Function(self.Vz) for w in self.walls}
+            self._motion_done = {w.side: np.zeros(len(self._z_map)) for w in self.walls}
+            motions = [self._motion[w.side] for w in self.walls]
             energy += k["inv_E"] * contact_energy(
                 zeta,
                 x,
@@ -347,7 +353,10 @@ class MembraneSolver:
         self.contact_load_scale = None  # Pa; None: the largest target load of each solve
         self._k_scale = None  # the load scale the penalty was last set for
         self.wall_motion = {}  # side: the wall's own motion away from the membrane plane (Vz, m)
-        self.contact_stiffness = 0.0  # Pa/m, the penalty of the last solve
+        self._motion, self._motion_done = {}, {}  # the forms' motion, the state's (`_apply_load_fraction`)
+        self._m0 = None
+        self.contact_stiffness = 0.0  # Pa/m, the penalty of the last solve (its target)
+        self._k_done, self._k0 = 0.0, 0.0  # the penalty the state is in equilibrium with; a solve's start's
         if not self.walls:
             return
         # the in-plane displacement dofs at each zeta dof's node (for the predictor's clip)
@@ -472,23 +481,28 @@ class MembraneSolver:
             raise InputError("nodal_load: must be finite")
         self.nodal_load = arr.copy()
 
-    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    def state(self) -> tuple:
         """A copy of the current state (scaled solution, its load, its nodal load, the contact
-        penalty it is in equilibrium with): what `restore` takes back (several membranes of one
-        mesh can share a solver, e.g. a knot's units)."""
-        return self._w.x.array.copy(), self._q_done.x.array.copy(), self._nodal_done.copy(), self.contact_stiffness
+        penalty and the walls' motion it is in equilibrium with): what `restore` takes back
+        (several membranes of one mesh can share a solver, e.g. a knot's units)."""
+        motion = {side: m.copy() for side, m in self._motion_done.items()}
+        w, q, n = self._w.x.array.copy(), self._q_done.x.array.copy(), self._nodal_done.copy()
+        return w, q, n, self._k_done or self.contact_stiffness, motion
 
     def restore(self, state) -> None:
         """Return to a state from `state` (the next `solve` continues from it), with the penalty it
         was in equilibrium with: a penalty a later solve raised would put the restored state out
         of equilibrium (an unsteady step retried after a failed attempt that raised it ten-fold
         started at a residual 70 times the load's, and its membrane Newton took no load step)."""
-        w, q, n, k = state
+        w, q, n, k, motion = state
         self._w.x.array[:] = w
+        for side, m in motion.items():
+            self._motion_done[side][:] = m
+            self._motion[side].x.array[:] = m
         self._q_done.x.array[:] = q
         self._nodal_done[:] = n
         if self.walls and k > 0:
-            self.contact_stiffness = k
+            self.contact_stiffness = self._k_done = k
             self._c["k_contact"].value = k
 
     def reset(self) -> None:
@@ -496,11 +510,19 @@ class MembraneSolver:
         self._w.x.array[:] = 0.0
         self._q_done.x.array[:] = 0.0
         self._nodal_done[:] = 0.0
+        for side, m in self._motion_done.items():  # (the flat state is in equilibrium with any walls)
+            m[:] = self.wall_motion[side].x.array
+            self._motion[side].x.array[:] = m
 
     # ------------------------------------------------------------------ continuation
     def _apply_load_fraction(self, lam: float, q0: np.ndarray, n0: np.ndarray) -> float:
-        """Put q0 + lam (target - q0) into the forms; return the norm of the external load."""
+        """Put q0 + lam (target - q0) into the forms, and the walls' motion from the state's to the
+        target's alike (`wall_motion`); return the norm of the external load."""
         self._q.x.array[:] = q0 + lam * (self.load.x.array - q0)
+        for side, m0 in (self._m0 or {}).items():
+            self._motion[side].x.array[:] = m0 + lam * (self.wall_motion[side].x.array - m0)
+        if self.walls:
+            self._c["k_contact"].value = self._penalty_at(lam)
         nodal_t = self.nodal_load if self.nodal_load is not None else np.zeros_like(n0)
         nodal = n0 + lam * (nodal_t - n0)
         self._nodal_vec.set(0.0)
@@ -514,6 +536,17 @@ class MembraneSolver:
         self._fext.axpy(1.0, self._nodal_vec)
         set_bc(self._fext, self.bcs, alpha=0.0)
         return self._fext.norm()
+
+    def _penalty_at(self, lam: float) -> float:
+        """The contact penalty at a load fraction: from the state's (`_k_done`) to the target
+        (`contact_stiffness`) geometrically. A penalty raised tenfold or more at once (a solve whose
+        penetration passed its bound, `solve`) put the state's contact force out of balance by as
+        much, and Newton failed at the start of the next solve (at 1e3 times the load's residual,
+        a floor moved 5 % of its depth into the membrane)."""
+        k0, k1 = self._k0, self.contact_stiffness
+        if k0 <= 0.0 or k1 <= 0.0 or k0 == k1:
+            return k1
+        return k0 * (k1 / k0) ** lam
 
     def _unit_load_norm(self) -> float:
         """Norm of the external load vector of a uniform 1 Pa (scaled units; computed once): the
@@ -579,7 +612,6 @@ class MembraneSolver:
             # the penalty (to a tenth of the accepted penetration where it acts) and solve the
             # same load again from this state
             self.contact_stiffness *= max(4.0, 10.0 * pen / self.penetration_tol)
-            self._c["k_contact"].value = self.contact_stiffness
             log.info(
                 "membrane: penetration %.2g of the depth; penalty raised to %.3g Pa/m", pen, self.contact_stiffness
             )
@@ -618,6 +650,11 @@ class MembraneSolver:
     def _solve_load(self, t0: float) -> MembraneResult:
         """Continuation from the current state to the target load (the body of `solve`)."""
         q0, n0 = self._q_done.x.array.copy(), self._nodal_done.copy()
+        # the walls move with the load: a compliant wall's iterate that moved a floor into the
+        # state would start the continuation out of equilibrium (a coupled iterate's membrane
+        # then failed at its start, at 0.6-7.9e3 times the load's residual)
+        self._m0 = {side: m.copy() for side, m in self._motion_done.items()}
+        self._k0 = self._k_done  # ... and so does the penalty (`_penalty_at`)
         x = petsc_vec(self._w).copy()
         loaded = bool(np.any(q0) or np.any(n0))
         homogeneous = self._zeta_norm(x) == 0.0 and not self.comm.allreduce(loaded, op=MPI.LOR)
@@ -733,7 +770,7 @@ class MembraneSolver:
             pos = pos + self._U * x.array_r[ui]
         z = x.array_r[zi] * self._Z
         for w in self.walls:
-            d = self.wall_motion[w.side].x.array[own]
+            d = self._motion[w.side].x.array[own]
             line = w.sign * w.gap(0.0 * z, pos, self.eps_gap, d)  # the gap line's ζ (m)
             z = np.minimum(z, line) if w.sign > 0 else np.maximum(z, line)
         x.array_w[zi] = z / self._Z
@@ -761,6 +798,12 @@ class MembraneSolver:
 
     def _accept(self, lam: float, q0: np.ndarray, n0: np.ndarray) -> None:
         self._q_done.x.array[:] = q0 + lam * (self.load.x.array - q0)
+        for side, m0 in (self._m0 or {}).items():
+            self._motion_done[side][:] = m0 + lam * (self.wall_motion[side].x.array - m0)
+            self._motion[side].x.array[:] = self._motion_done[side]
+        if self.walls:
+            self._k_done = self._penalty_at(lam)
+            self._c["k_contact"].value = self._k_done
         nodal_t = self.nodal_load if self.nodal_load is not None else np.zeros_like(n0)
         self._nodal_done[:] = n0 + lam * (nodal_t - n0)
 

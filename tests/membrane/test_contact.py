@@ -83,35 +83,63 @@ def conforming_neo_hookean():
 
 def test_a_solve_that_fails_at_its_start_says_whether_the_start_was_in_equilibrium():
     """A solve that does not get past 1e-3 of its load increment reports the residual of the
-    state it started from (`MembraneResult.start_residual`): at the Newton tolerance when nothing
-    moved since that state converged; of order one when the wall the membrane presses on moved
-    into it (the failure mode of a coupled iterate whose compliant walls moved: the load is then
-    not the cause). Here no continuation step is allowed, so the solve fails at its start."""
+    state it started from (`MembraneResult.start_residual`): at the Newton tolerance when the
+    state converged. Here no continuation step is allowed, so the solve fails at its start."""
     channel, solver = conforming_neo_hookean()
     assert solver.solve(3e4).converged and np.isnan(solver.solve(3e4).start_residual)
     solver.max_steps = 0
     still = solver.solve(3e4)
     assert not still.converged and still.start_residual < 1e-6
+
+
+def test_the_walls_and_the_penalty_move_with_the_load():
+    """A solve starts from its state's equilibrium whatever changed since: the walls' motion and
+    the contact penalty go from the state's to the targets' along the continuation, with the
+    load. Before, a floor that a coupled iterate moved 10 % of its depth into the pressed membrane
+    put the start at a residual of order one (1e3 with the penalty that the solve's penetration
+    then raised), and a retried unsteady step whose membrane was restored without its walls failed
+    at its start at every halving (the rectangular [12] at 36 kPa, level 1)."""
+    channel, solver = conforming_neo_hookean()
+    solver.contact_load_scale = 3e4
+    assert solver.solve(3e4).converged
+    state = solver.state()
+    solver.max_steps = 0  # no step: the start's residual is what the solve sees first
     solver.wall_motion["lower"].x.array[:] = -0.1 * channel.height  # the floor rises into the membrane
-    moved = solver.solve(3.1e4)
-    assert not moved.converged and moved.start_residual > 1e-2
+    assert solver.solve(3.1e4).start_residual < 1e-6
+    solver.wall_motion["lower"].x.array[:] = 0.0
+    solver.contact_load_scale = 3e6  # a hundred-fold penalty
+    assert solver.solve(3.1e4).start_residual < 1e-6
+    # the floor rising by a fifth of its depth (where it has one) into the pressed membrane: the
+    # continuation reaches it, and the gap holds at the moved floor
+    solver.restore(state)
+    solver.max_steps, solver.contact_load_scale = 200, 3e4
+    x = solver.Vz.tabulate_dof_coordinates()[:, 0]
+    rise = 0.2 * S.channel_depth(channel, "lower").depth(x)
+    solver.wall_motion["lower"].x.array[:] = -rise
+    res = solver.solve(3.1e4)
+    assert res.converged and res.max_penetration <= 1e-3 * channel.height
+    z = solver.zeta.x.array
+    assert np.max(z - (1 - EPS) * (S.channel_depth(channel, "lower").depth(x) - rise)) <= 1e-3 * channel.height
+    assert np.max(z) > 0.5 * channel.height  # (pressed: it does reach the floor's line)
 
 
 def test_a_restored_state_keeps_the_penalty_it_was_in_equilibrium_with():
     """A state taken at one contact penalty and restored after a solve that stiffened it (an
     unsteady step retried after a failed attempt: the attempt raised the penalty) is in
-    equilibrium again: `restore` puts back the penalty with the state. With the stiffer penalty
-    the restored state's residual was of order one (a retried step's membrane took no load step,
-    its start at 70 times the load's residual)."""
+    equilibrium again: `restore` puts back the penalty and the walls' motion with the state.
+    With the stiffer penalty the restored state's residual was of order one (a retried step's
+    membrane took no load step, its start at 70 times the load's residual)."""
     channel, solver = conforming_neo_hookean()
     solver.contact_load_scale = 4e4
     first = solver.solve(4e4)
     assert first.converged and first.max_penetration > 0  # in contact: the penalty acts
     k, state = solver.contact_stiffness, solver.state()
     solver.contact_load_scale = 4e6  # a hundred-fold penalty, kept while the scale stays
+    solver.wall_motion["lower"].x.array[:] = 0.05 * channel.height  # and the floor moved away
     assert solver.solve(4e4).converged and solver.contact_stiffness >= 99 * k
     solver.restore(state)
     assert solver.contact_stiffness == k
+    solver.wall_motion["lower"].x.array[:] = 0.0  # the next target: the state's own walls
     solver.max_steps = 0  # the solve fails at its start and reports that start's residual
     again = solver.solve(4e4)
     assert not again.converged and again.start_residual < 1e-6
