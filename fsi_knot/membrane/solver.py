@@ -21,8 +21,8 @@ Nonlinear solve: PETSc SNES (Newton with backtracking line search, MUMPS LU). Co
 channel walls is a penalty on the exact gap at the deformed surface's actual position
 (`fsi_knot.membrane.contact`), with its semi-smooth linearisation. Load continuation
 ``q(λ) = q_prev + λ (q_target - q_prev)``, the walls' motion and the contact penalty going along
-from the state's to the targets' (docs/models/membrane.md, "Contact"), with adaptive steps (a step is cut by 4 when Newton
-fails, grown when it converges quickly); a cold start begins at the load where the linear
+from the state's to the targets' (docs/models/membrane.md, "Contact"), with adaptive steps (a
+step is cut by 4 when Newton fails, grown when it converges quickly); a cold start begins at the load where the linear
 deflection is about one thickness and predicts each next state by power-law scaling of the last
 one (ζ ∝ λ^p, u ∝ λ^2p, p measured on the path). Newton stops when the residual is below
 ``rtol`` times the external load vector (scaled), or at round-off level after a step < 1e-8.
