@@ -595,6 +595,11 @@ def integrate_unsteady(
     dev = junction.scene.device
     scale = 1e-12 * max(dev.upper.height, dev.lower.height)
     x, run.start_dp = _initial_state(junction, dp)
+    # one contact penalty for all the coupling iterations of the point, as the steady point's
+    # (`CoupledJunction._solve_point`): a resumed point comes here without a steady attempt, and
+    # with no load scale the penalty followed each iterate's largest load (up to 20 times |dp| at
+    # the conforming 32 kPa point's event), so that the membrane's map changed between iterations
+    junction.membrane.contact_load_scale = abs(float(dp))
     ramp = opt.ramp * max(1.0, abs(dp - run.start_dp) / opt.ramp_step)
     # t_max as long beyond the ramp as beyond the shortest one
     opt = dataclasses.replace(opt, ramp=ramp, t_max=opt.t_max + ramp - opt.ramp)

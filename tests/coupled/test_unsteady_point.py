@@ -520,3 +520,22 @@ def test_the_step_after_a_retry():
         h, since = us.next_step(t, Q, h, since, 0.0, keep, cap)
     sizes = np.array(sizes)
     assert sizes[: keep.hold].max() == keep.dt / 4 and sizes.max() == pytest.approx(keep.dt_max)
+
+
+@pytest.mark.fem
+def test_an_unsteady_point_keeps_one_contact_penalty_for_all_its_iterations():
+    """The unsteady rung sets the membrane's contact load scale to |dp|, as a steady point does: a
+    resumed point comes to it without a steady attempt, and with no scale the penalty followed
+    each iterate's largest load (here the ramped one, 1e11 to 2e11 Pa/m over two steps; up to 20
+    times |dp| at the conforming 32 kPa point's event), so the membrane's map changed between
+    coupling iterations. Two steps of the conforming junction at 2 kPa from rest, level 0."""
+    j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
+    try:
+        j.membrane.contact_load_scale = None  # a fresh junction's (no steady point solved)
+        ks = []
+        opt = us.UnsteadyOptions(t_max=2e-4, ramp=2e-4)
+        _, run = us.integrate_unsteady(j, 2e3, None, opt, callback=lambda r: ks.append(j.membrane.contact_stiffness))
+        assert len(run.t) == 2 and len(ks) > 2
+        assert j.membrane.contact_load_scale == 2e3 and max(ks) == min(ks) > 0
+    finally:
+        j.close()
