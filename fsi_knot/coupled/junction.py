@@ -396,7 +396,9 @@ class CoupledJunction:
         if not r.converged and ns:
             from .unsteady import solve_unsteady
 
+            attempt = r.wall_time
             r = solve_unsteady(self, dp, steady=r)
+            r.wall_time += attempt  # the point's time: the failed steady attempt's too
             if r.converged and checkpoint is not None:
                 # its state (time-mean deflection, last step) for a resume: the checkpoint holds
                 # only the states of its failed first attempt otherwise

@@ -314,7 +314,7 @@ def fake_junction(fluid: str, converged: bool):
 
     def solve_steady(dp, callback=None, checkpoint=None, first_failed=False, sequence=(), then_unsteady=False):
         calls.append(("steady", dp, then_unsteady))
-        return PointResult(dp=dp, converged=converged, message="steady attempt")
+        return PointResult(dp=dp, converged=converged, message="steady attempt", wall_time=100.0)
 
     scene = types.SimpleNamespace(numerics=types.SimpleNamespace(ns_retry="unsteady"))
     return types.SimpleNamespace(fluid=types.SimpleNamespace(name=fluid), solve_steady=solve_steady, scene=scene), calls
@@ -326,12 +326,14 @@ def fake_junction(fluid: str, converged: bool):
 )
 def test_a_failed_navier_stokes_point_goes_to_the_unsteady_rung(monkeypatch, fluid, converged, unsteady):
     """`CoupledJunction.solve`: the steady solve first; only a Navier-Stokes point that failed
-    is handed to `solve_unsteady`, with the failed result (its message goes into the point's)."""
+    is handed to `solve_unsteady`, with the failed result (its message goes into the point's),
+    and the point's wall time counts both (the conforming 32 kPa point at level 1 stored its
+    882 s of integration, not the 19 min of the steady attempt before it)."""
     seen = []
 
     def spy(junction, dp, steady=None, options=None, progress=None):
         seen.append((dp, steady.message))
-        return PointResult(dp=dp, converged=True, unsteady=True, message="unsteady")
+        return PointResult(dp=dp, converged=True, unsteady=True, message="unsteady", wall_time=20.0)
 
     monkeypatch.setattr(us, "solve_unsteady", spy)
     fake, calls = fake_junction(fluid, converged)
@@ -340,6 +342,7 @@ def test_a_failed_navier_stokes_point_goes_to_the_unsteady_rung(monkeypatch, flu
     assert calls == [("steady", 3000.0, fluid == "navier-stokes")]
     assert (seen == [(3000.0, "steady attempt")]) == unsteady
     assert r.unsteady == unsteady
+    assert r.wall_time == (120.0 if unsteady else 100.0)
 
 
 @pytest.mark.slow
