@@ -22,10 +22,11 @@ channel walls is a penalty on the exact gap at the deformed surface's actual pos
 (`fsi_knot.membrane.contact`), with its semi-smooth linearisation. Load continuation
 ``q(λ) = q_prev + λ (q_target - q_prev)``, the walls' motion and the contact penalty going along
 from the state's to the targets' (docs/models/membrane.md, "Contact"), with adaptive steps (a
-step is cut by 4 when Newton fails, grown when it converges quickly); a cold start begins at the load where the linear
-deflection is about one thickness and predicts each next state by power-law scaling of the last
-one (ζ ∝ λ^p, u ∝ λ^2p, p measured on the path). Newton stops when the residual is below
-``rtol`` times the external load vector (scaled), or at round-off level after a step < 1e-8.
+step is cut by 4 when Newton fails, grown when it converges quickly); a cold start begins at the
+load where the linear deflection is about one thickness and predicts each next state by power-law
+scaling of the last one (ζ ∝ λ^p, u ∝ λ^2p, p measured on the path). Newton stops when the
+residual is below ``rtol`` times the external load vector (scaled), or at round-off level after a
+step < 1e-8.
 """
 
 from __future__ import annotations
@@ -519,10 +520,7 @@ class MembraneSolver:
         """Put q0 + lam (target - q0) into the forms, and the walls' motion from the state's to the
         target's alike (`wall_motion`); return the norm of the external load."""
         self._q.x.array[:] = q0 + lam * (self.load.x.array - q0)
-        for side, m0 in (self._m0 or {}).items():
-            self._motion[side].x.array[:] = m0 + lam * (self.wall_motion[side].x.array - m0)
-        if self.walls:
-            self._c["k_contact"].value = self._penalty_at(lam)
+        self._walls_at(lam)
         nodal_t = self.nodal_load if self.nodal_load is not None else np.zeros_like(n0)
         nodal = n0 + lam * (nodal_t - n0)
         self._nodal_vec.set(0.0)
@@ -536,6 +534,14 @@ class MembraneSolver:
         self._fext.axpy(1.0, self._nodal_vec)
         set_bc(self._fext, self.bcs, alpha=0.0)
         return self._fext.norm()
+
+    def _walls_at(self, lam: float) -> None:
+        """Put the walls' motion and the contact penalty at the load fraction ``lam`` of a solve
+        into the forms (`_motion`, ``k_contact``): from its state's (`_m0`, `_k0`) to the targets."""
+        for side, m0 in (self._m0 or {}).items():
+            self._motion[side].x.array[:] = m0 + lam * (self.wall_motion[side].x.array - m0)
+        if self.walls:
+            self._c["k_contact"].value = self._penalty_at(lam)
 
     def _penalty_at(self, lam: float) -> float:
         """The contact penalty at a load fraction: from the state's (`_k_done`) to the target
@@ -798,12 +804,11 @@ class MembraneSolver:
 
     def _accept(self, lam: float, q0: np.ndarray, n0: np.ndarray) -> None:
         self._q_done.x.array[:] = q0 + lam * (self.load.x.array - q0)
-        for side, m0 in (self._m0 or {}).items():
-            self._motion_done[side][:] = m0 + lam * (self.wall_motion[side].x.array - m0)
-            self._motion[side].x.array[:] = self._motion_done[side]
+        self._walls_at(lam)
+        for side, m in self._motion_done.items():
+            m[:] = self._motion[side].x.array
         if self.walls:
-            self._k_done = self._penalty_at(lam)
-            self._c["k_contact"].value = self._k_done
+            self._k_done = float(self._c["k_contact"].value)
         nodal_t = self.nodal_load if self.nodal_load is not None else np.zeros_like(n0)
         self._nodal_done[:] = n0 + lam * (nodal_t - n0)
 
