@@ -96,6 +96,20 @@ def vector_space(mesh, family: str = "Lagrange", degree: int = 1, dim: int | Non
     return dolfinx.fem.FunctionSpace(mesh, el)
 
 
+def tensor_space(mesh, family: str = "DG", degree: int = 1):
+    """Rank-2 tensor-valued space (gdim x gdim) on ``mesh``."""
+    # 0.7+: basix.ufl.element(family, mesh.basix_cell(), degree, shape=(gdim, gdim))
+    return dolfinx.fem.FunctionSpace(mesh, ufl.TensorElement(family, mesh.ufl_cell(), degree))
+
+
+def interpolator(target, ufl_expr):
+    """A callable that interpolates ``ufl_expr`` into the Function ``target`` (compiled once)."""
+    # 0.5.2: element.interpolation_points() is a method; 0.8+: a property
+    ip = target.function_space.element.interpolation_points
+    expr = dolfinx.fem.Expression(ufl_expr, ip() if callable(ip) else ip)
+    return lambda: target.interpolate(expr)
+
+
 def mixed_space(mesh, *elements):
     """Mixed space from (family, degree, shape) triples; shape None = scalar, int = vector dim."""
     # 0.7+: basix.ufl.element / basix.ufl.mixed_element and fem.functionspace

@@ -51,10 +51,12 @@ from ..fem.compat import (
     eval_expression,
     expression,
     form_vector,
+    interpolator,
     mixed_space,
     petsc_vec,
     rectangle_mesh,
     set_bc,
+    tensor_space,
     triangle_quadrature_points,
     ufl,
 )
@@ -241,6 +243,7 @@ class MembraneSolver:
         self.num_dofs = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
 
         self._w = dolfinx.fem.Function(V)  # scaled state (u_hat, zeta_hat)
+        self._grad_u = None  # (u, ∇u, its interpolation): `_displacement_and_gradient`
         self.load = dolfinx.fem.Function(self.Vz)  # target load q (Pa); may be edited in place
         self._q = dolfinx.fem.Function(self.Vz)  # load in the forms during continuation
         self._q_done = dolfinx.fem.Function(self.Vz)  # load of the current state
@@ -845,17 +848,23 @@ class MembraneSolver:
 
     def _values_at(self, points, function) -> np.ndarray:
         """Values of ``function`` at reference points (collective; see `deflection_at`)."""
+        return self._all_values_at(points, (function,))[0]
+
+    def _all_values_at(self, points, functions) -> list[np.ndarray]:
+        """Values of each of ``functions`` at reference points, located once (collective)."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         ev = PointEvaluator(self.mesh, pts[:, :2], outside="nan", tol=1e-3)
         found = ev.inside
-        vals = ev(function)
-        mask = found if vals.ndim == 1 else found[:, None]
-        v = np.where(mask, vals, 0.0)
-        tot = self.comm.allreduce(v, op=MPI.SUM)
         cnt = self.comm.allreduce(found.astype(int), op=MPI.SUM)
-        cnt = cnt if vals.ndim == 1 else cnt[:, None]
-        with np.errstate(invalid="ignore"):
-            return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+        out = []
+        for function in functions:
+            vals = ev(function)
+            mask = found if vals.ndim == 1 else found[:, None]
+            tot = self.comm.allreduce(np.where(mask, vals, 0.0), op=MPI.SUM)
+            c = cnt if vals.ndim == 1 else cnt[:, None]
+            with np.errstate(invalid="ignore"):
+                out.append(np.where(c > 0, tot / np.maximum(c, 1), np.nan))
+        return out
 
     def deformed_positions(self) -> np.ndarray:
         """(n, 2) in-plane positions ``X + u(X)`` (m) of the local ζ dofs (collective).
@@ -873,29 +882,48 @@ class MembraneSolver:
         start = sum(len(p) for p in parts[: self.comm.rank])
         return vals[start : start + len(X)]
 
-    def spatial_deflection_at(self, points, *, tol: float = 1e-12, max_iter: int = 200) -> np.ndarray:
+    def spatial_deflection_at(self, points, *, tol: float = 1e-12, max_iter: int = 30) -> np.ndarray:
         """ζ (m) of the membrane above the window points x (n, 2) (collective).
 
-        The membrane point above x started at the X that solves ``X + u(X) = x``; found by the
-        fixed-point iteration ``X ← x − u(X)`` (a contraction while |∇u| < 1; points kept in the
-        window, whose edges map onto themselves), to ``tol`` of the window size. Equal to
-        `deflection_at` where u = 0 (FvK treats u as a small correction: use `deflection_at`).
-        NaN where it does not converge.
+        The membrane point above x started at the X that solves ``X + u(X) = x``; found by
+        Newton's method on that map, whose Jacobian is ``I + ∇u`` (∇u of the P2 u interpolated
+        exactly into DG1; points kept in the window, whose edges map onto themselves), to ``tol``
+        of the window size in ``|X + u(X) - x|``. Equal to `deflection_at` where u = 0 (FvK
+        treats u as a small correction: use `deflection_at`). NaN where it does not converge.
+        The fixed point ``X <- x - u(X)`` this replaced contracts only by |∇u| per iteration (25
+        iterations a call on the pressed conforming membrane, as long as its solve); Newton takes 3-4.
         """
         x = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
         lo, hi = self.bbox
-        u = self.u
+        u, grad = self._displacement_and_gradient()
         X = x.copy()
+        eye = np.eye(2)
         for _ in range(max_iter):
-            X_new = np.clip(x - self._values_at(X, u), lo, hi)
-            step = float(np.nanmax(np.abs(X_new - X), initial=0.0))
-            X = X_new
-            if step <= tol * self.ell:
+            uX, G = self._all_values_at(X, (u, grad))
+            r = X + uX - x
+            live = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(G), axis=1)
+            if float(np.max(np.abs(r[live]), initial=0.0)) <= tol * self.ell:
+                X[~live] = np.nan
                 break
+            J = eye + G[live].reshape(-1, 2, 2)  # J[i, j] = delta_ij + du_i/dX_j
+            X[live] = np.clip(X[live] - np.linalg.solve(J, r[live][..., None])[..., 0], lo, hi)
+            X[~live] = self.center  # (not found: evaluated harmlessly, NaN at the end)
         else:
             X[:] = np.nan
         ok = np.all(np.isfinite(X), axis=1)
         return np.where(ok, self._values_at(np.where(ok[:, None], X, self.center), self.zeta), np.nan)
+
+    def _displacement_and_gradient(self):
+        """u (m) and ∇u (dimensionless, DG1: exact for the P2 u) of the current state, as
+        Functions kept by the solver (the interpolation compiled once)."""
+        if self._grad_u is None:
+            u = dolfinx.fem.Function(self.Vu, name="u")
+            g = dolfinx.fem.Function(tensor_space(self.mesh, "DG", 1), name="grad_u")
+            self._grad_u = (u, g, interpolator(g, ufl.grad(u)))
+        u, g, interpolate = self._grad_u
+        u.x.array[:] = self._U * self._w.x.array[self._u_map]
+        interpolate()
+        return u, g
 
     def spatial_zeta(self):
         """The deflection above the window points, ``ζ(X(x))``, as a new Function on `Vz` (m).

@@ -300,3 +300,30 @@ def test_sliding_edges_with_neo_hookean():
     edge = X[np.abs(np.abs(X[:, 0]) - A / 2) < 1e-9 * A]
     u = solver.displacement_at(edge)
     assert np.max(np.abs(u[:, 0])) < 1e-12 * A and np.max(np.abs(u[:, 1])) > 1e-3 * A
+
+
+def test_the_surface_above_a_window_point_inverts_the_in_plane_map_by_newton(monkeypatch):
+    """A manufactured state: u = (c (a^2 - X^2), 0) (exact in P2; |du/dX| up to 2ca = 0.4, the
+    pressed conforming membrane's), zeta = X. The surface above x is then zeta(X*) = X*, X* the
+    root of c X^2 - X + (x - c a^2) = 0 near x; Newton reaches it to 1e-12 of the window in a few
+    evaluations, where the fixed point X <- x - u(X) (rate 0.4) needed about 30."""
+    a, c = A / 2, 0.2 / (A / 2)
+    solver = S.MembraneSolver(S.window_mesh(A, A, 0), NH)
+    u = interpolated(solver.Vu, lambda X: np.stack([c * (a**2 - X[0] ** 2), 0 * X[0]]))
+    z = interpolated(solver.Vz, lambda X: X[0].copy())
+    solver._w.x.array[solver._u_map] = u.x.array / solver._U
+    solver._w.x.array[solver._z_map] = z.x.array / solver._Z
+    calls = []
+    evaluate = solver._all_values_at
+    monkeypatch.setattr(solver, "_all_values_at", lambda *args: calls.append(1) or evaluate(*args))
+    x = np.random.default_rng(3).uniform(-a, a, (500, 2))
+    exact = (1 - np.sqrt(1 - 4 * c * (x[:, 0] - c * a**2))) / (2 * c)
+    assert np.max(np.abs(solver.spatial_deflection_at(x) - exact)) < 1e-11 * A
+    assert len(calls) <= 7  # Newton's iterations and the final evaluation of zeta
+
+
+def interpolated(V, f):
+    """A dolfinx Function on V interpolating f (points (3, n) -> values)."""
+    out = S.dolfinx.fem.Function(V)
+    out.interpolate(f)
+    return out
