@@ -178,8 +178,12 @@ class UnsteadyOptions:
     # and a step needs several coupling iterations anyway, so the Jacobian (a factorisation: 25
     # chord iterations' worth at level 0) is renewed only when the chord stops contracting; a
     # channel has converged at |F| <= 1e-8 |F(0)| or 1e-5 of the step's first residual (a step
-    # changes the flow by 1e-4 to 1e-3 of itself: its Newton error is then far below)
-    time: NSTimeOptions = NSTimeOptions(chord_rate=0.7, rtol=1e-8)
+    # changes the flow by 1e-4 to 1e-3 of itself: its Newton error is then far below). The
+    # renewal is a Newton step solved by GMRES with the factors held (`NSTimeOptions.renewal`
+    # "krylov"): measured on the conforming 32 kPa point's first 1.6 ms (level 0, two runs side
+    # by side, the chord renewed at nearly every coupling iteration from 1.1 ms), the channels
+    # took 326 s against 411 s with a factorisation per renewal, Q the same to 1e-6
+    time: NSTimeOptions = NSTimeOptions(chord_rate=0.7, rtol=1e-8, renewal="krylov")
 
     def __post_init__(self):
         if self.ramp < 0:

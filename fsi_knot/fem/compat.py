@@ -589,21 +589,28 @@ class NewtonSystem:
         self.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         return self.dx.norm()
 
-    def resolve(self, rhs, out) -> None:
+    def resolve(self, rhs, out, factors_only: bool = False) -> None:
         """``J out = rhs`` with the factorisation of the last `step` (the same bordered elimination
         of a constrained mode): the sensitivity of that step to a change of the residual. ``rhs``
-        is left unchanged."""
+        is left unchanged. ``factors_only``: with kept factors, one back-substitution with them
+        (the Jacobian they were made of, not the last step's: a chord iteration) instead of GMRES
+        on the last step's Jacobian (a direct solve: the same)."""
         if self._mode is None:
-            self._solve(rhs, out, step=False)
+            self._solve(rhs, out, step=False, factors_only=factors_only)
             return
         dofs, _, z, (_, yt, f0, d2) = self._mode
         rz = z.dot(rhs)
         rhs.copy(f0)
         f0.array[dofs] = 0.0
-        self._solve(f0, out, step=False)
+        self._solve(f0, out, step=False, factors_only=factors_only)
         da = (rz - yt.dot(out)) / (self._azz - yt.dot(d2))
         out.axpy(-da, d2)
         out.axpy(da, z)
+
+    def renew_factors(self) -> None:
+        """The next solve factorises the current Jacobian (kept factors: instead of GMRES with the
+        factors held; the symbolic factorisation is kept)."""
+        self._factored = False
 
     def release(self) -> None:
         """Free the numeric factorisation (and the symbolic one) until the next `step`, which then
@@ -631,11 +638,16 @@ class NewtonSystem:
                 return reason.DIVERGED_MAX_IT
         return reason.ITERATING
 
-    def _solve(self, rhs, out, step: bool = True, guess: bool = False) -> None:
+    def _solve(self, rhs, out, step: bool = True, guess: bool = False, factors_only: bool = False) -> None:
         """``A out = rhs``. Direct: a step's solve factorises A (``step``), later ones reuse it.
         Kept factors: GMRES with them (from ``out`` if ``guess``), renewed (A factorised, the
         solve repeated) when it fails."""
         kept = self.refactor_after > 0
+        if kept and factors_only and self._factored:
+            pc = self.ksp.getPC()
+            pc.setReusePreconditioner(True)  # (else PCApply would factorise a changed A first)
+            pc.apply(rhs, out)
+            return
         if kept:
             self.ksp.setInitialGuessNonzero(bool(guess))  # (a direct solve has no initial guess)
             self._bnorm = rhs.norm()

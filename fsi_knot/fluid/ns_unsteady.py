@@ -90,6 +90,15 @@ class NSTimeOptions:
     # the exact Jacobian assembled and factorised at every iteration (`NSOptions.factors` says how)
     jacobian: str = "chord"
     chord_rate: float = 0.3
+    # what a chord iteration that stopped contracting renews: "factorise" the Jacobian at the
+    # state (assembled and factorised: 25 back-substitutions' worth at level 0); "krylov" the
+    # Newton step with the Jacobian assembled at the state and solved by GMRES preconditioned with
+    # the factors held (`NSOptions.factors` "kept": refactorised only when GMRES needs more than
+    # `NSOptions.refactor_after` iterations, or the BDF coefficients or the flow direction
+    # changed), the chord iterations after it back-substituting with those factors. Where the
+    # membrane moves the mesh at every coupling iteration (the conforming 32 kPa point from 1.1 ms)
+    # the chord stops contracting at nearly every one
+    renewal: str = "factorise"
     # the velocity that carries momentum in a step's convective term: "implicit" the step's own
     # (a nonlinear step, solved by Newton); "extrapolated" the second-order extrapolation of the
     # last two steps, ``(1 + omega) u^n - omega u^{n-1}`` (``u^n`` after a start; omega = dt/dt_prev),
@@ -101,6 +110,8 @@ class NSTimeOptions:
             raise ValueError(f"order = {self.order!r}: 1 or 2")
         if self.jacobian not in ("chord", "newton"):
             raise ValueError(f"jacobian = {self.jacobian!r}: 'chord' or 'newton'")
+        if self.renewal not in ("factorise", "krylov"):
+            raise ValueError(f"renewal = {self.renewal!r}: 'factorise' or 'krylov'")
         if self.convection not in ("implicit", "extrapolated"):
             raise ValueError(f"convection = {self.convection!r}: 'implicit' or 'extrapolated'")
         if not 0 < self.chord_rate < 1:
@@ -167,6 +178,8 @@ class UnsteadyChannel(NSChannel):
     ):
         self.topt = time or NSTimeOptions()
         options = options or NSOptions(factors="fresh")
+        if self.topt.renewal == "krylov":
+            options = dataclasses.replace(options, factors="kept")
         super().__init__(mesh, facet_tags, inlet, outlet, walls, viscosity, density, options, x_ref, inflow)
         gdim = mesh.geometry.dim
         # geometry node -> P1 dof of the mesh velocity (P1 geometry: the cells' vertex orders agree)
@@ -189,6 +202,7 @@ class UnsteadyChannel(NSChannel):
         self._jacobian_key = None  # (a_0, upstream port) of the Jacobian factorised last
         self._dFdp = None  # dF/dΔp (constant: F is affine in Δp), for the chord's staged steps
         self._sv_key = None  # the factorisation `_affine[2]` = J^-1 dF/dΔp was computed with
+        self._factor_key = None  # (a_0, upstream port) of the factors held (renewal "krylov")
         self.start()
 
     _flow_scalars = ("Q_in", "Q_out")
@@ -343,15 +357,34 @@ class UnsteadyChannel(NSChannel):
 
     def _full_step(self) -> None:
         """One Newton iteration with the Jacobian at the current state (assembled, factorised)."""
+        self._before_full()
         self._newton.step()
         self._done_with_factors()
+        self._after_full()
+
+    def _before_full(self) -> None:
+        """Renewal "krylov": factors of other BDF coefficients or another flow direction are
+        renewed at this full iteration (GMRES with them would start from a different operator)."""
+        key = (float(self._a[0].value), self._upstream)
+        if self._newton.refactor_after > 0 and self._factor_key != key:
+            self._newton.renew_factors()
+        self._factorizations_before = self._newton.factorizations
+
+    def _after_full(self) -> None:
+        """The bookkeeping of a full iteration: its key, and whether it factorised."""
+        key = (float(self._a[0].value), self._upstream)
         self.jacobians += 1
-        self._jacobian_key = (float(self._a[0].value), self._upstream) if not self._release else None
+        self._jacobian_key = key if not self._release else None
+        if self._newton.factorizations != self._factorizations_before:
+            self._factor_key = key
+
+    _factorizations_before = 0
 
     def _chord_step(self) -> None:
-        """``w -= J_old^-1 F(w)`` with the residual last assembled (`_residual`)."""
+        """``w -= J_old^-1 F(w)`` with the residual last assembled (`_residual`); J_old that of the
+        factors held (renewal "krylov": not the last full iteration's Jacobian)."""
         nt = self._newton
-        nt.resolve(nt.b, nt.dx)
+        nt.resolve(nt.b, nt.dx, factors_only=True)
         nt.x.axpy(-1.0, nt.dx)
         nt.x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         self.chord_iterations += 1
@@ -394,10 +427,12 @@ class UnsteadyChannel(NSChannel):
         dp0 = float(dp0)
         self._step_tolerance(dp0)
         if not self._chord():
+            self._before_full()
             out = super().stage_step(dp0, scale=False)
-            self.jacobians += 1
-            self._jacobian_key = (float(self._a[0].value), self._upstream) if not self._release else None
-            self._sv_key = self._newton.factorizations
+            self._after_full()
+            # J^-1 dF/dΔp of this iteration is the chord's only where the factors are its own
+            factored = self._newton.factorizations != self._factorizations_before
+            self._sv_key = self._newton.factorizations if factored else None
             self._dFdp = self._affine[1].copy() if self._dFdp is None else self._dFdp
             return out
         if dp0 == 0.0:
@@ -405,7 +440,7 @@ class UnsteadyChannel(NSChannel):
         nt = self._newton
         q, _, sv = self._affine
         if self._sv_key != nt.factorizations:  # J^-1 dF/dΔp with the factors held
-            nt.resolve(self._dFdp, sv)
+            nt.resolve(self._dFdp, sv, factors_only=True)
             self._sv_key = nt.factorizations
         r0 = self._residual(dp0)
         self._chord_step()

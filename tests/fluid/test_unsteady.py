@@ -246,7 +246,9 @@ def test_chord_iteration_gives_the_newton_steps_to_the_step_tolerance():
     (a start-up: the flow changes by 20 % in them), every step solved to 1e-9 of its predictor's
     residual: the chord iteration (`NSTimeOptions.jacobian` = "chord") and Newton's method (a
     Jacobian per iteration) give the same fluxes to 1e-10, the chord with at most half the
-    factorisations (measured 8 against 36)."""
+    factorisations (measured 8 against 36). A chord whose renewals are Newton steps solved by
+    GMRES with the factors held (`NSTimeOptions.renewal` = "krylov") gives them too, with fewer
+    factorisations than the chord's (measured 5 against 8)."""
     with gb.session():
         tm = gb.constricted_channel(fall=0.3, size=0.08)
     mesh, ft = dolfinx_mesh(tm)
@@ -255,19 +257,27 @@ def test_chord_iteration_gives_the_newton_steps_to_the_step_tolerance():
     dp = 100.0 / stokes.stokes(1.0).Q_out  # Re ~ 100
     stokes.stokes(dp)
     out = {}
-    for mode in ("chord", "newton"):
-        ch = UnsteadyChannel(*args, NSTimeOptions(jacobian=mode, step_rtol=1e-9, max_it=30))
+    for mode, renewal in (("chord", "factorise"), ("newton", "factorise"), ("chord", "krylov")):
+        topt = NSTimeOptions(jacobian=mode, renewal=renewal, step_rtol=1e-9, max_it=30)
+        ch = UnsteadyChannel(*args, topt)
         ch.w.x.array[:] = stokes.w.x.array
         ch.start(dp=dp)
         h = ch.run(dp, 0.02, 12)
         assert not h.failed
-        out[mode] = (h.Q_out, ch.jacobians, ch.chord_iterations)
+        out[mode if renewal == "factorise" else renewal] = (
+            h.Q_out,
+            ch.jacobians,
+            ch.chord_iterations,
+            ch._newton.factorizations,
+        )
         ch.destroy()
     stokes.destroy()
     assert h.Q_out[-1] < 0.85 * h.Q_out[0]
     assert np.allclose(out["chord"][0], out["newton"][0], rtol=1e-10, atol=0)
     assert out["newton"][2] == 0 and out["chord"][2] > 0
     assert 2 * out["chord"][1] <= out["newton"][1], (out["chord"][1:], out["newton"][1:])
+    assert np.allclose(out["krylov"][0], out["newton"][0], rtol=1e-10, atol=0)
+    assert out["krylov"][3] < out["chord"][3], (out["krylov"][1:], out["chord"][1:])
 
 
 def test_extrapolated_convection_is_second_order_in_time():
