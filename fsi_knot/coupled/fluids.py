@@ -297,8 +297,14 @@ class NavierStokesFluid(StokesFluid):
     # where they do not, the physical transient (`march`) from the last converged state, whose
     # failed time steps are not retried with shorter ones (measured on the conforming 40 kPa
     # point, level 0: the same failure in 344 s instead of 1338 s; docs/models/navier-stokes.md, "Cost of a
-    # failure")
-    ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150, march_retries=0)
+    # failure"). The channels' Newton steps are solved by GMRES with the factors of an earlier
+    # Jacobian (`NSOptions.factors` "kept", refactorised when GMRES needs more than 25 iterations),
+    # also below `stokes.DIRECT_LIMIT`: a coupling evaluation moves the geometry a little and the
+    # old factors still precondition well. Measured on the combined rung (neo-Hookean, compliant
+    # walls, conforming, level 0; 4, 8, 12, 16, 20 kPa, two runs side by side): 20.5, 20.1, 22.5,
+    # 32.7, 47.1 s a point against 36.4, 27.8, 27.8, 51.2, 58.2 s with a factorisation per step,
+    # the same coupling iterations, Q the same to 2e-14
+    ns_options = NSOptions(backflow=1.0, ptc_steps=100, march_steps=150, march_retries=0, factors="kept")
 
     def __init__(self, scene: Scene, geom: JunctionGeometry, comm):
         super().__init__(scene, geom, comm)
