@@ -197,7 +197,7 @@ class UnsteadyChannel(NSChannel):
         self._r_start = None  # relative residual the step in progress started from
         self._renewed_at_floor = False  # the step in progress renewed its Jacobian below `_floor`
         self.factorizations_per_step = []
-        self.jacobians = 0  # full Newton iterations (a Jacobian assembled and factorised)
+        self.jacobians = 0  # full Newton iterations (a Jacobian assembled; factorised, or GMRES: renewal)
         self.chord_iterations = 0  # iterations with the Jacobian of an earlier one
         self._jacobian_key = None  # (a_0, upstream port) of the Jacobian factorised last
         self._dFdp = None  # dF/dΔp (constant: F is affine in Δp), for the chord's staged steps
@@ -346,7 +346,8 @@ class UnsteadyChannel(NSChannel):
 
     # ---- the chord iteration ------------------------------------------------------------------------
     def renew_jacobian(self) -> None:
-        """The next iteration assembles and factorises the Jacobian at its state (no chord)."""
+        """The next iteration assembles the Jacobian at its state (no chord) and factorises it
+        (renewal "krylov": solves with it by GMRES on the factors held, refactorised if needed)."""
         self._jacobian_key = None
 
     def _chord(self) -> bool:
