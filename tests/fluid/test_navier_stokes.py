@@ -621,6 +621,24 @@ def test_kept_factors_give_the_same_solution_with_fewer_factorisations(asymmetri
     assert stab[1] == pytest.approx(stab[0], rel=1e-6)
     if refactor_after > 1:
         assert kept.n_factorizations < direct.n_factorizations / 2 and kept._newton.krylov_iterations > 0
+        # a chord's back-substitution (`resolve(factors_only=True)`) uses the factors held, an
+        # earlier Jacobian's, not GMRES on the last one; with fresh factors the two agree
+        nt = kept._newton
+        kept.set_displacement(1.5 * bump)
+        kept.residual(1.2 * dp)
+        n = nt.factorizations
+        nt.step()  # the Jacobian on the moved geometry, solved by GMRES with the factors held
+        assert nt.factorizations == n
+        rhs = nt.b.copy()
+        chord, exact = rhs.duplicate(), rhs.duplicate()
+        nt.resolve(rhs, chord, factors_only=True)
+        nt.resolve(rhs, exact)
+        assert (chord - exact).norm() > 1e-6 * exact.norm()
+        nt.renew_factors()
+        nt.step()  # factorises the Jacobian at the state
+        nt.resolve(rhs, chord, factors_only=True)
+        nt.resolve(rhs, exact)
+        assert (chord - exact).norm() <= 1e-9 * exact.norm()
     for ns in (direct, kept):
         ns.destroy()
 
