@@ -371,13 +371,15 @@ class UnsteadyChannel(NSChannel):
             self._newton.renew_factors()
         self._factorizations_before = self._newton.factorizations
 
-    def _after_full(self) -> None:
-        """The bookkeeping of a full iteration: its key, and whether it factorised."""
+    def _after_full(self) -> bool:
+        """The bookkeeping of a full iteration: its key; returns whether it factorised."""
         key = (float(self._a[0].value), self._upstream)
         self.jacobians += 1
         self._jacobian_key = key if not self._release else None
-        if self._newton.factorizations != self._factorizations_before:
+        factored = self._newton.factorizations != self._factorizations_before
+        if factored:
             self._factor_key = key
+        return factored
 
     _factorizations_before = 0
 
@@ -430,9 +432,8 @@ class UnsteadyChannel(NSChannel):
         if not self._chord():
             self._before_full()
             out = super().stage_step(dp0, scale=False)
-            self._after_full()
             # J^-1 dF/dΔp of this iteration is the chord's only where the factors are its own
-            factored = self._newton.factorizations != self._factorizations_before
+            factored = self._after_full()
             self._sv_key = self._newton.factorizations if factored else None
             self._dFdp = self._affine[1].copy() if self._dFdp is None else self._dFdp
             return out
