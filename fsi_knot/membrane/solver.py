@@ -896,22 +896,20 @@ class MembraneSolver:
         x = np.atleast_2d(np.asarray(points, dtype=float))[:, :2]
         lo, hi = self.bbox
         u, grad = self._displacement_and_gradient()
+        zeta = self.zeta
         X = x.copy()
         eye = np.eye(2)
         for _ in range(max_iter):
-            uX, G = self._all_values_at(X, (u, grad))
+            # ζ with u and ∇u at each iterate (the points located once): the converged one's is the answer
+            uX, G, zX = self._all_values_at(X, (u, grad, zeta))
             r = X + uX - x
             live = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(G), axis=1)
             if float(np.max(np.abs(r[live]), initial=0.0)) <= tol * self.ell:
-                X[~live] = np.nan
-                break
+                return np.where(live, zX, np.nan)
             J = eye + G[live].reshape(-1, 2, 2)  # J[i, j] = delta_ij + du_i/dX_j
             X[live] = np.clip(X[live] - np.linalg.solve(J, r[live][..., None])[..., 0], lo, hi)
             X[~live] = self.center  # (not found: evaluated harmlessly, NaN at the end)
-        else:
-            X[:] = np.nan
-        ok = np.all(np.isfinite(X), axis=1)
-        return np.where(ok, self._values_at(np.where(ok[:, None], X, self.center), self.zeta), np.nan)
+        return np.full(len(x), np.nan)
 
     def _displacement_and_gradient(self):
         """u (m) and ∇u (dimensionless, DG1: exact for the P2 u) of the current state, as

@@ -319,7 +319,7 @@ def test_the_surface_above_a_window_point_inverts_the_in_plane_map_by_newton(mon
     x = np.random.default_rng(3).uniform(-a, a, (500, 2))
     exact = (1 - np.sqrt(1 - 4 * c * (x[:, 0] - c * a**2))) / (2 * c)
     assert np.max(np.abs(solver.spatial_deflection_at(x) - exact)) < 1e-11 * A
-    assert len(calls) <= 7  # Newton's iterations and the final evaluation of zeta
+    assert len(calls) <= 7  # Newton's iterations (each evaluates zeta too)
 
 
 def interpolated(V, f):
