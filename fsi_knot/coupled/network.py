@@ -156,23 +156,42 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
     p0 = max(0.0, -dp)  # gauge pressure of the outlet: the lower port is at atmospheric pressure
 
     def walk(Q: float):
-        """Meshed-part pressures walking upstream from the outlet at ``p0``; inf if a segment
-        leaves its table (a trial Q far too large)."""
+        """Meshed-part pressures walking upstream from the outlet at ``p0``; +-inf where a
+        segment leaves its table: every pressure of the walk grows with Q, so a pressure above
+        the table (or a flow that needs an inlet pressure above it) means Q too large (+inf),
+        below it Q too small (-inf). The sign is the pressure's, not the flow's: an iterate's
+        offsets (a staged channel law, ``Q R + c``) may take the walk below the table at a
+        positive Q (measured: the top rung's -40 kPa rectifier point, where +inf there made the
+        jump at Q = 0 the "root" at every halving of its step)."""
         p = p0
         out = []
+        seg = None
+
+        def beyond(p_out: float) -> float:
+            t = getattr(seg, "table", None)
+            if t is not None and not t.lo <= p_out <= t.hi:
+                return math.inf if p_out > t.hi else -math.inf
+            return math.inf if Q > 0 else -math.inf  # the inlet pressure a flow needs is beyond
+
+        def through(p_out: float) -> float:
+            t = getattr(seg, "table", None)
+            if t is not None and not t.lo <= p_out <= t.hi:  # also at Q = 0 (a zero drop is not checked)
+                raise InputError("outside the table")
+            return p_out + seg.drop(Q, p_out)
+
         try:
             for side, R, c in reversed(channels):
                 seg = net.straight(side)
                 p += Q * net.R_tube
-                p += seg.drop(Q, p)
+                p = through(p)
                 p_out = p
                 p = p + Q * R + c
                 p_in = p
-                p += seg.drop(Q, p)
+                p = through(p)
                 p += Q * net.R_tube
                 out.append((p_in, p_out))
         except InputError:
-            return (math.inf if Q > 0 else -math.inf), None
+            return beyond(p), None
         return p, out[::-1]
 
     if dp == 0 and all(c == 0 for _, _, c in channels):
@@ -200,8 +219,25 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
         step *= 2
     # no such flow is a failed solve, not bad input: the meshed parts' laws come from a coupling
     # iterate (a channel's staged step), which may ask for what no flow through the chain gives
-    if not (f(a) <= 0 <= f(b)):
+    fa, fb = f(a), f(b)
+    if not (fa <= 0 <= fb):
         raise SolverError(f"dp = {dp:g} Pa: no flow through the compliant-wall chain matches it")
+    # the flows whose walk stays in the tables are an interval (each pressure grows with Q):
+    # bisect into it until both ends are in, then Brent (which the infinities would mislead)
+    for _ in range(200):
+        if math.isfinite(fa) and math.isfinite(fb) or b - a <= 1e-16 * max(abs(a), abs(b), 1e-30):
+            break
+        m = 0.5 * (a + b)
+        fm = f(m)
+        if fm <= 0:
+            a, fa = m, fm
+        else:
+            b, fb = m, fm
+    if not (math.isfinite(fa) and math.isfinite(fb)):
+        raise SolverError(
+            f"dp = {dp:g} Pa: no flow through the compliant-wall chain matches it (near Q = {0.5 * (a + b):.3g} "
+            "m^3/s a straight segment leaves its table)"
+        )
     Q = brentq(f, a, b, xtol=1e-16, rtol=1e-13, maxiter=200)
     p_in, ports = walk(Q)
     # brentq's "root" may be where a segment leaves its table (f jumps to inf there): the chain's

@@ -273,3 +273,45 @@ def test_a_chain_no_flow_matches_is_a_failed_solve():
     assert ok.Q == pytest.approx(0.5e-7, rel=1e-9)
     with pytest.raises(SolverError, match="no flow through the compliant-wall chain"):
         net.solve(2e-7 * total, 3e10, 6e10)
+
+
+class _TabledSegment:
+    """A straight length with a linear drop ``Q Rs`` and a table of gauge pressures [lo, hi], as a
+    `StraightSegment`'s: an outlet pressure outside it, or an inlet pressure beyond it, is an
+    `InputError` (a zero drop is not checked)."""
+
+    def __init__(self, Rs, lo, hi):
+        self.Rs = Rs
+        self.table = type("Table", (), {"lo": lo, "hi": hi})()
+
+    def drop(self, Q, p_out):
+        if Q == 0:
+            return 0.0
+        if not self.table.lo <= p_out <= self.table.hi or not self.table.lo <= p_out + Q * self.Rs <= self.table.hi:
+            raise InputError("beyond the table")
+        return Q * self.Rs
+
+
+@pytest.mark.parametrize("dp", [30e3, -30e3])
+def test_a_chain_whose_offsets_take_small_flows_beyond_the_table_is_solved(dp):
+    """A coupling iterate's channel laws ``Q R + c`` with a large offset in the channel the walk
+    reaches first (the lower one, from the outlet): the flows of the right sign smaller than
+    about a third of the root take the walk beyond the segments' table (below it for dp > 0,
+    above it for dp < 0, whose walk starts at gauge |dp| and falls), while the root lies inside
+    it. The chain is linear, so the root is known: ``Q = (dp - c_u - c_l)/(4 Rt + 4 Rs + R_u +
+    R_l)``. The walk once called any excursion "+inf" for a positive trial flow and "-inf" for a
+    negative one, which made the jump at Q = 0 the root ("Q = 0 takes a straight segment out of
+    its table"): the failure of every halving of some unsteady steps (the conforming 32 kPa point,
+    the rectifier's -40 kPa point). The excursion's sign is the pressure's. The network's rigid
+    guess is made small (its straight lengths' R 100 times the segments'), inside the excursion.
+    With the excursion at the root too, the solve fails."""
+    Rt, Rs, R = 1e10, 1e10, 1e12
+    seg = _TabledSegment(Rs, lo=-20e3, hi=100e3)
+    net = JunctionNetwork(R_tube=Rt, R_straight_upper=100 * Rs, R_straight_lower=100 * Rs, segments=(seg, seg))
+    cu, cl = (10e3, -30e3) if dp > 0 else (-60e3, 80e3)
+    n = net.solve(dp, R, R, cu, cl)
+    Q = (dp - cu - cl) / (4 * Rt + 4 * Rs + 2 * R)
+    assert n.Q == pytest.approx(Q, rel=1e-9) and np.sign(n.Q) == np.sign(dp)
+    assert n.dp_upper == pytest.approx(Q * R + cu, rel=1e-9) and n.dp_lower == pytest.approx(Q * R + cl, rel=1e-9)
+    with pytest.raises(SolverError, match="no flow through the compliant-wall chain"):
+        net.solve(dp, R, R, *((10e3, -60e3) if dp > 0 else (-60e3, 120e3)))
