@@ -137,6 +137,15 @@ class Accelerator:
         """Forget what was learnt at earlier points; whether there was anything to forget."""
         return False
 
+    def state(self) -> dict:
+        """What was learnt from earlier points, between points: ``{name: array}`` (what
+        `restore` takes back; a checkpoint of an unsteady point stores it)."""
+        return {"omega": np.array(float(self.omega))}
+
+    def restore(self, state) -> None:
+        """Put back a `state` (between points)."""
+        self.omega = float(state["omega"])
+
 
 class Aitken(Accelerator):
     def start_point(self) -> None:
@@ -210,6 +219,23 @@ class IQNILS(Accelerator):
     @property
     def columns(self) -> int:
         return sum(len(p) for p in self._V)
+
+    def state(self) -> dict:
+        """The secant columns of the points kept: ``counts`` per point, ``V`` and ``W`` one row
+        per column (oldest point first)."""
+        n = next((len(v) for pt in self._V for v in pt), 0)
+        rows = {k: [v for pt in cols for v in pt] for k, cols in (("V", self._V), ("W", self._W))}
+        out = {k: np.array(v, float) if v else np.zeros((0, n)) for k, v in rows.items()}
+        return {**super().state(), "counts": np.array([len(p) for p in self._V], int), **out}
+
+    def restore(self, state) -> None:
+        super().restore(state)
+        counts = np.asarray(state["counts"], int)
+        edges = np.concatenate([[0], np.cumsum(counts)])
+        self._V, self._W = (
+            [[np.array(r, float) for r in np.asarray(state[k])[a:b]] for a, b in zip(edges[:-1], edges[1:])]
+            for k in ("V", "W")
+        )
 
 
 def make_accelerator(options: CouplingOptions) -> Accelerator:

@@ -379,7 +379,15 @@ class CoupledJunction:
             zeta = z1 if s1 == s2 else z1 + (z1 - z2) / (s1 - s2) * (s - s1)
         return self.bounds.project(np.concatenate([zeta, walls]))
 
-    def solve(self, dp: float, callback=None, checkpoint=None, first_failed: bool = False, sequence=()) -> PointResult:
+    def solve(
+        self,
+        dp: float,
+        callback=None,
+        checkpoint=None,
+        first_failed: bool = False,
+        sequence=(),
+        transient=None,
+    ) -> PointResult:
         """`solve_steady`; where the Navier-Stokes rung finds no steady point, the unsteady one
         (`fsi_knot.coupled.unsteady.solve_unsteady`: the time-mean flow).
 
@@ -389,7 +397,11 @@ class CoupledJunction:
         steady point where the transient relaxes onto one, `solve_unsteady`'s probe), and it picks
         the branch the flow takes where steady branches co-exist. Measured on the conforming
         junction (NS, neo-Hookean, compliant walls, level 0): the 24 kPa point's four sub-steps took
-        1531 s (docs/models/unsteady.md, "Cost")."""
+        1531 s (docs/models/unsteady.md, "Cost").
+
+        ``transient = (save, resume)``: the unsteady rung's checkpoints (`unsteady.integrate_unsteady`'s
+        ``save`` and ``resume``; either None): ``resume``, the state of this point's integration
+        when it was killed, continues it (its steady attempt then is not repeated)."""
         ns = self.fluid.name == "navier-stokes" and dp != 0
         in_time = ns and self.scene.numerics.ns_retry == "unsteady"
         r = self.solve_steady(dp, callback, checkpoint, first_failed, sequence, then_unsteady=in_time)
@@ -397,7 +409,8 @@ class CoupledJunction:
             from .unsteady import solve_unsteady
 
             attempt = r.wall_time
-            r = solve_unsteady(self, dp, steady=r)
+            save, resume = transient or (None, None)
+            r = solve_unsteady(self, dp, steady=r, save=save, resume=resume)
             r.wall_time += attempt  # the point's time: the failed steady attempt's too
             if r.converged and checkpoint is not None:
                 # its state (time-mean deflection, last step) for a resume: the checkpoint holds

@@ -184,6 +184,12 @@ class UnsteadyOptions:
     # by side, the chord renewed at nearly every coupling iteration from 1.1 ms), the channels
     # took 326 s against 411 s with a factorisation per renewal, Q the same to 1e-6
     time: NSTimeOptions = NSTimeOptions(chord_rate=0.7, rtol=1e-8, renewal="krylov")
+    # the integration's state is handed to the caller's `save` (a study keeps it in its results
+    # file, `RunWriter.checkpoint_transient`) after the first step that ends this many seconds of
+    # wall time after the last hand-over (0: after every step): a point of 1-2 h at level 0 then
+    # loses at most this much to a kill, and resumes where it was (`integrate_unsteady`'s
+    # ``resume``). One hand-over writes about 3 MB (the last window's deflections) in under 1 s
+    checkpoint_every: float = 300.0
 
     def __post_init__(self):
         if self.ramp < 0:
@@ -215,6 +221,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
         if self.hold < 3:
             raise InputError(f"unsteady hold = {self.hold!r}: at least 3 steps")
+        if not self.checkpoint_every >= 0:
+            raise InputError(f"unsteady checkpoint_every = {self.checkpoint_every!r} s: must be >= 0")
         if not 2 <= self.batches <= 20:
             raise InputError(f"unsteady batches = {self.batches!r}: must be in [2, 20]")
 
@@ -344,6 +352,41 @@ class UnsteadyFluid:
         for side, uc in self.channels.items():
             uc.restore_history(states[side])
         self._drop, self._Q = dict(drops), list(Qs)
+
+    def packed(self) -> dict:
+        """`history` as ``{name: array}`` (a checkpoint's part, `unpack` takes it back), with
+        each channel's count of full iterations (the point's series counts them)."""
+        states, drops, Qs = self.history()
+        out = {"Q": np.array(Qs, float)}
+        for side, (dp, w, hist, xs, dt_prev, t, steps) in states.items():
+            c = f"{side}/"
+            out |= {c + "dp": np.array(dp), c + "w": w, c + "t": np.array(t), c + "steps": np.array(steps)}
+            out |= {c + f"w_hist{k}": h for k, h in enumerate(hist)}
+            out |= {c + f"x_hist{k}": x for k, x in enumerate(xs) if x is not None}
+            if dt_prev is not None:
+                out[c + "dt_prev"] = np.array(dt_prev)
+            out[c + "drop"] = np.array(drops[side])
+            out[c + "jacobians"] = np.array(self.channels[side].jacobians)
+        return out
+
+    def unpack(self, state) -> None:
+        """Put back a `packed` state (between steps; the geometry is the caller's)."""
+        states, drops = {}, {}
+        for side, uc in self.channels.items():
+            c = f"{side}/"
+            hist = tuple(np.asarray(state[c + f"w_hist{k}"]) for k in range(len(uc._w_hist)))
+            xs = [np.asarray(state[c + f"x_hist{k}"]) if c + f"x_hist{k}" in state else None for k in range(2)]
+            dt_prev = float(state[c + "dt_prev"]) if c + "dt_prev" in state else None
+            dp, w, t, steps = (
+                float(state[c + "dp"]),
+                np.asarray(state[c + "w"]),
+                float(state[c + "t"]),
+                state[c + "steps"],
+            )
+            states[side] = (dp, w, hist, xs, dt_prev, t, int(steps))
+            drops[side] = float(state[c + "drop"])
+            uc.jacobians = int(state[c + "jacobians"])
+        self.restore((states, drops, [float(q) for q in state["Q"]]))
 
     def begin_step(self, dt: float) -> None:
         self.forcing = 1.0  # a step's first evaluation is at the predicted deflection
@@ -558,19 +601,38 @@ class UnsteadyRun:
     start_dp: float = 0.0  # the applied pressure of the state it started from (Pa; 0: rest)
 
 
-def solve_unsteady(junction, dp: float, steady=None, options: UnsteadyOptions | None = None, progress=None):
+def solve_unsteady(
+    junction, dp: float, steady=None, options: UnsteadyOptions | None = None, progress=None, save=None, resume=None
+):
     """The unsteady coupled point of ``junction`` (a `CoupledJunction` of the Navier-Stokes rung)
     at the applied pressure ``dp`` (Pa): a `PointResult` (module docstring). ``steady``: the
     failed steady attempt's result (its message is kept); ``progress(step, t, Q)`` after every
-    step. Never raises for a failed point."""
-    return integrate_unsteady(junction, dp, steady, options, progress)[0]
+    step; ``save``/``resume``: the integration's checkpoints (`integrate_unsteady`). Never raises
+    for a failed point."""
+    return integrate_unsteady(junction, dp, steady, options, progress, save=save, resume=resume)[0]
 
 
 def integrate_unsteady(
-    junction, dp: float, steady=None, options: UnsteadyOptions | None = None, progress=None, callback=None
+    junction,
+    dp: float,
+    steady=None,
+    options: UnsteadyOptions | None = None,
+    progress=None,
+    callback=None,
+    save=None,
+    resume=None,
 ):
     """`solve_unsteady` with its time series: ``(PointResult, UnsteadyRun)``; ``callback`` gets
-    every coupling iteration's `IterationRecord` (as `CoupledJunction.solve`'s)."""
+    every coupling iteration's `IterationRecord` (as `CoupledJunction.solve`'s).
+
+    ``save(state)``, if given, gets the integration's state after a step, every
+    `UnsteadyOptions.checkpoint_every` seconds of wall time: ``{name: array}`` (SI), what
+    ``resume`` takes to continue the same point (same ``dp``, options and junction) from that
+    step, in this process or a later one: the channels' states, histories and clocks, the
+    membrane's, the secant columns, the series, the last window's deflections and the step
+    controller's state. The continued integration takes the steps the uninterrupted one takes,
+    its states equal to within the solves' tolerances (the channels' Jacobians are renewed
+    first: they are not kept)."""
     from .junction import PointResult  # (junction calls this module)
 
     opt = options or UnsteadyOptions()
@@ -598,7 +660,11 @@ def integrate_unsteady(
     steady_fluid = junction.fluid
     dev = junction.scene.device
     scale = 1e-12 * max(dev.upper.height, dev.lower.height)
-    x, run.start_dp = _initial_state(junction, dp)
+    if resume is not None:
+        _check_resume(resume, dp, junction)
+        x, run.start_dp = np.asarray(resume["x"], float).copy(), float(resume["start_dp"])
+    else:
+        x, run.start_dp = _initial_state(junction, dp)
     # one contact penalty for all the coupling iterations of the point, as the steady point's
     # (`CoupledJunction._solve_point`): a resumed point comes here without a steady attempt, and
     # with no load scale the penalty followed each iterate's largest load (up to 20 times |dp| at
@@ -630,6 +696,41 @@ def integrate_unsteady(
         # 6e-6 s by 1.3 ms, before the walls' and the penalty's mending)
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         next_log = 1e-3
+        if resume is not None:
+            ufluid.unpack(_part(resume, "fluid/"))
+            junction.membrane.restore(_unpack_membrane(_part(resume, "membrane/")))
+            accelerator.restore(_part(resume, "accelerator/"))
+            run = _unpack_run(resume, run.start_dp)
+            zetas = list(zip(resume["zetas/t"].tolist(), np.asarray(resume["zetas/x"])))
+            recent = list(zip(resume["recent/t"].tolist(), np.asarray(resume["recent/x"])))
+            loop = {k: float(resume["loop/" + k]) for k in _LOOP}
+            dt_now, dt_cap, next_log, last_probe, wait = (loop[k] for k in _LOOP[:5])
+            since, its_total = int(loop["since"]), int(loop["its_total"])
+            log.info(
+                "unsteady dp = %g Pa: resumed at t = %.4g ms (%d steps) from a checkpoint",
+                dp,
+                1e3 * ufluid.channels["upper"].t,
+                len(run.t),
+            )
+        last_save = time.perf_counter()
+
+        def snapshot() -> dict:
+            loop = dict(zip(_LOOP, (dt_now, dt_cap, next_log, last_probe, wait, since, its_total)))
+            return {
+                "dp": np.array(float(dp)),
+                "start_dp": np.array(run.start_dp),
+                "x": fp.x.copy(),
+                **{"fluid/" + k: v for k, v in ufluid.packed().items()},
+                **{"membrane/" + k: v for k, v in _pack_membrane(junction.membrane.state()).items()},
+                **{"accelerator/" + k: v for k, v in accelerator.state().items()},
+                **{"run/" + k: np.asarray(getattr(run, k), float) for k in _RUN_SERIES},
+                "zetas/t": np.array([tt for tt, _ in zetas]),
+                "zetas/x": np.array([z for _, z in zetas]),
+                "recent/t": np.array([tt for tt, _ in recent]),
+                "recent/x": np.array([z for _, z in recent]),
+                **{"loop/" + k: np.array(float(v)) for k, v in loop.items()},
+            }
+
         while ufluid.channels["upper"].t < opt.t_max - 1e-12 * opt.dt:
             h = planned = min(dt_now, opt.t_max - ufluid.channels["upper"].t)
             saved = (ufluid.history(), junction.membrane.state())
@@ -709,6 +810,9 @@ def integrate_unsteady(
                     break
                 _place(junction, fp.x)  # back on the step's geometry (the probe moved the meshes)
                 wait *= 2.0
+            if save is not None and time.perf_counter() - last_save >= opt.checkpoint_every:
+                save(snapshot())
+                last_save = time.perf_counter()
         else:
             status = "t_max"
         status = status or "t_max"
@@ -790,6 +894,45 @@ def integrate_unsteady(
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
+
+
+#: the step controller's and the probe's state in a checkpoint (`integrate_unsteady`'s ``save``)
+_LOOP = ("dt_now", "dt_cap", "next_log", "last_probe", "wait", "since", "its_total")
+#: the series of `UnsteadyRun` in a checkpoint
+_RUN_SERIES = ("t", "Q", "zeta_center", "coupling_iterations", "jacobians")
+
+
+def _part(state, prefix: str) -> dict:
+    """The entries of a checkpoint ``state`` under ``prefix``, the prefix taken off."""
+    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+def _pack_membrane(saved) -> dict:
+    """A `MembraneSolver.state` as ``{name: array}``."""
+    w, q, n, k, motion = saved
+    return {"w": w, "q": q, "nodal": n, "k": np.array(float(k)), **{f"motion/{s}": m for s, m in motion.items()}}
+
+
+def _unpack_membrane(state) -> tuple:
+    motion = {k[len("motion/") :]: np.asarray(v) for k, v in state.items() if k.startswith("motion/")}
+    return np.asarray(state["w"]), np.asarray(state["q"]), np.asarray(state["nodal"]), float(state["k"]), motion
+
+
+def _unpack_run(state, start_dp: float) -> UnsteadyRun:
+    run = UnsteadyRun(start_dp=start_dp)
+    for k in _RUN_SERIES:
+        values = np.asarray(state["run/" + k]).tolist()
+        setattr(run, k, [int(v) for v in values] if k in ("coupling_iterations", "jacobians") else values)
+    return run
+
+
+def _check_resume(state, dp: float, junction) -> None:
+    """A checkpoint is resumed at its own pressure, on a junction of its own size."""
+    if float(state["dp"]) != float(dp):
+        raise InputError(f"unsteady resume: the checkpoint is of dp = {float(state['dp']):g} Pa, not {dp:g} Pa")
+    n = len(junction.bounds.upper)
+    if np.asarray(state["x"]).shape != (n,):
+        raise InputError(f"unsteady resume: the checkpoint's state has {np.asarray(state['x']).size} values, not {n}")
 
 
 def approaching(t, Q, t_since: float, opt: UnsteadyOptions, tol: float | None = None) -> bool:

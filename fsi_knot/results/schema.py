@@ -142,6 +142,10 @@ CHECKPOINT_COLUMNS = (
 #: attribute ``drop`` its pressure drop [Pa]; the group's attribute ``dp`` the state's applied pressure;
 #: for an unsteady point's last step also ``x``, its coupled state (deflection dofs, then the walls')
 CHECKPOINT_FLOW = "flow"
+#: ... and the integration state of the unsteady point in flight (`RunWriter.checkpoint_transient`):
+#: its datasets and attributes are `fsi_knot.coupled.unsteady.integrate_unsteady`'s ``save`` state;
+#: attribute ``point`` the point's index (-1 while being written)
+CHECKPOINT_TRANSIENT = "transient"
 
 #: attributes of a run group
 RUN_ATTRS = {

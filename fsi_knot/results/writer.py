@@ -319,6 +319,8 @@ class RunWriter:
                 ds[...] = d
             c.attrs["point"], c.attrs["elapsed"] = int(point), float(elapsed)
             self._write_flow(c, flow)
+            if S.CHECKPOINT_TRANSIENT in c:  # a new set of states: no integration in flight
+                del c[S.CHECKPOINT_TRANSIENT]
             if sequence.size:
                 c.attrs["sequence"] = sequence
             elif "sequence" in c.attrs:
@@ -349,6 +351,56 @@ class RunWriter:
             ds[...] = values
             ds.attrs["drop"] = float(drop)
         g.attrs["dp"] = float(dp)
+
+    def checkpoint_transient(self, state: Mapping[str, np.ndarray], point: int, elapsed: float) -> None:
+        """Keep ``state``, the integration state of the unsteady point ``point`` in flight
+        (`unsteady.integrate_unsteady`'s ``save``: ``{name: array}``, names with ``/``), after
+        ``elapsed`` s of wall time on it, in the run's checkpoint (which its failed steady attempt
+        wrote: `checkpoint`). Arrays are rewritten in place, resized along their first axis (the
+        series grow; a deleted and re-created dataset would leave its space unused in the file);
+        0-d ones are attributes. The group is complete only once its ``point`` attribute is set,
+        last (`transient` reads nothing else)."""
+        with self._open() as f:
+            c = f[self.run].require_group(S.CHECKPOINT_GROUP)
+            g = c.require_group(S.CHECKPOINT_TRANSIENT)
+            g.attrs["point"] = -1  # incomplete while being written
+            for name, value in state.items():
+                a = np.asarray(value)
+                if a.ndim == 0:
+                    if name in g:
+                        del g[name]
+                    g.attrs[name] = a.item()
+                    continue
+                if name in g.attrs:
+                    del g.attrs[name]
+                ds = g.get(name)
+                if ds is None or ds.shape[1:] != a.shape[1:] or ds.dtype != a.dtype:
+                    if ds is not None:
+                        del g[name]
+                    ds = g.create_dataset(
+                        name, shape=(0, *a.shape[1:]), maxshape=(None, *a.shape[1:]), dtype=a.dtype, fletcher32=True
+                    )
+                    ds.attrs["description"] = f"state of the unsteady point's integration in flight: {name}"
+                ds.resize(a.shape)
+                if a.size:
+                    ds[...] = a
+            for name in [k for k in _leaves(g) if k not in state]:
+                del g[name]
+            for name in [k for k in g.attrs if k != "point" and k not in state]:
+                del g.attrs[name]
+            c.attrs["elapsed"] = float(elapsed)
+            g.attrs["point"] = int(point)
+
+    def transient(self, point: int) -> dict | None:
+        """The integration state `checkpoint_transient` kept for point ``point``, or None (none,
+        another point's, or one whose writing was interrupted)."""
+        with self._open() as f:
+            c = self._checkpoint_of(f, point)
+            g = None if c is None else c.get(S.CHECKPOINT_TRANSIENT)
+            if not isinstance(g, h5py.Group) or int(g.attrs.get("point", -1)) != point:
+                return None
+            out = {k: np.asarray(v) for k, v in g.attrs.items() if k != "point"}
+            return out | {k: np.asarray(g[k]) for k in _leaves(g)}
 
     def unsteady_points(self) -> list[float]:
         """The applied pressures [Pa] of the stored points that are unsteady (``unsteady`` = 1)."""
@@ -465,6 +517,9 @@ class RunWriter:
                     d = json_attr(g, key, {})
                     d[str(n)] = msg
                     g.attrs[key] = json.dumps(d)
+            c = g.get(S.CHECKPOINT_GROUP)
+            if isinstance(c, h5py.Group) and int(c.attrs.get("point", -1)) == n and S.CHECKPOINT_TRANSIENT in c:
+                del c[S.CHECKPOINT_TRANSIENT]  # its integration is over
             g.attrs["n_done"] = n + 1  # last: a point counts only once everything is written
         return n
 
@@ -479,6 +534,13 @@ class RunWriter:
 # ------------------------------------------------------------------------------------------------
 # moving runs between files (MPI part files)
 # ------------------------------------------------------------------------------------------------
+def _leaves(g: h5py.Group) -> list[str]:
+    """The paths of the datasets under ``g``, relative to it."""
+    out = []
+    g.visititems(lambda name, obj: out.append(name) if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
 def copy_run(src: h5py.File, dst: h5py.File, run: str) -> None:
     """Copy the run group ``run`` of ``src`` into ``dst``, replacing a copy already there.
 

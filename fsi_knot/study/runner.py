@@ -182,12 +182,23 @@ def run_coupled(
                     flow=junction.flow_seed() if comm.size == 1 else None,
                 )
 
+            # an unsteady point keeps its integration state in the checkpoint as it goes, and a
+            # resumed one continues from it (one process: the states are a rank's own values)
+            serial = comm.size == 1
+
+            def save(state, i=i, t0=t0, carried=carried):
+                w.checkpoint_transient(state, point=i, elapsed=carried + time.perf_counter() - t0)
+
+            resume = w.transient(i) if serial and i == n0 else None
+            if resume is not None:
+                first_failed = True  # the unsteady rung was running: its steady attempt had failed
             r = junction.solve(
                 dp,
                 callback=(lambda rec, dp=dp: follow(spec, dp, rec)) if follow else None,
                 checkpoint=checkpoint if root else None,
                 first_failed=first_failed,
                 sequence=sequence,
+                transient=(save, resume) if serial else None,
             )
             if carried:
                 r.wall_time += carried

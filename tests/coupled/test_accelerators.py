@@ -279,3 +279,31 @@ def test_a_map_that_fails_at_the_first_iterate_is_not_retried():
     res = solve_fixed_point(G, np.ones(2), make_accelerator(opt), opt)
     assert not res.converged and len(calls) == 1 and res.iterations == 0
     assert "no steady state here" in res.message and "halv" not in res.message
+
+
+@pytest.mark.parametrize("method", ["iqn-ils", "aitken"])
+def test_an_accelerator_restored_from_its_state_takes_the_same_iterations(method):
+    """What an accelerator learnt at earlier points (IQN-ILS: the secant columns per point; Aitken:
+    its factor) comes back from `state` in a new one (an unsteady point's checkpoint, resumed in
+    another process): the next point's iterates are the same, to rounding; a fresh accelerator
+    takes other ones (the test could not pass with `restore` doing nothing)."""
+    rng = np.random.default_rng(5)
+    n = 15
+    Qm, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    A = Qm @ np.diag(np.linspace(-1.4, 0.5, n)) @ Qm.T
+    opt = CouplingOptions(method=method, tol=1e-9, max_iterations=200, reuse=3)
+    acc = make_accelerator(opt)
+    for k in range(3):
+        assert solve_fixed_point(lambda x, k=k: (A @ x + k, 0.0, None), np.zeros(n), acc, opt).converged
+    copy, fresh = make_accelerator(opt), make_accelerator(opt)
+    copy.restore({k: np.array(v) for k, v in acc.state().items()})
+
+    def iterates(a):
+        seen = []
+        res = solve_fixed_point(lambda x: (seen.append(x.copy()) or A @ x + 3.0, 0.0, None), np.zeros(n), a, opt)
+        assert res.converged
+        return seen
+
+    want, got, other = iterates(acc), iterates(copy), iterates(fresh)
+    assert len(got) == len(want) and all(np.allclose(a, b, rtol=1e-12, atol=1e-12) for a, b in zip(got, want))
+    assert len(other) != len(want) or not all(np.allclose(a, b) for a, b in zip(other, want))

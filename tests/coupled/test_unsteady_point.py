@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from conftest import paper_scene
 
+from fsi_knot.core.errors import InputError
 from fsi_knot.coupled import unsteady as us
 from fsi_knot.coupled.junction import CoupledJunction, PointResult
 from fsi_knot.coupled.network import JunctionNetwork
@@ -542,3 +543,65 @@ def test_an_unsteady_point_keeps_one_contact_penalty_for_all_its_iterations():
         assert j.membrane.contact_load_scale == 2e3 and max(ks) == min(ks) > 0
     finally:
         j.close()
+
+
+@pytest.mark.fem
+def test_an_unsteady_point_resumed_from_its_checkpoint_takes_the_steps_the_uninterrupted_one_takes(tmp_path):
+    """The top rung's scene (neo-Hookean membrane, compliant walls round the window and on the
+    straight segments), level 0, 2 kPa from rest: the integration hands its state over after every
+    step (`UnsteadyOptions.checkpoint_every` 0); the state after step 3, through the results
+    file (`RunWriter.checkpoint_transient`, `transient`), continues the point on a new junction
+    (another process's). The continued series has the uninterrupted one's times exactly and its
+    Q, deflection and coupling iterations (the state restored: channels' histories and clocks,
+    membrane, walls, secant columns, step controller), Q to 1e-6 (the channels' Jacobians are
+    renewed, so the iterates differ within the solves' tolerances); its first three entries are
+    the stored ones. A resume at another pressure is refused."""
+    from fsi_knot.core.params import Membrane, Walls
+    from fsi_knot.results.writer import RunWriter, create_store
+
+    sc = paper_scene("conforming", Membrane(model="neo-hookean"), fidelity="navier-stokes", level=0)
+    sc = sc.replace(device=dataclasses.replace(sc.device, walls=Walls(model="compliant")))
+    opt = us.UnsteadyOptions(t_max=6e-4, ramp=3e-4, checkpoint_every=0.0)
+    path = tmp_path / "r.h5"
+    create_store(path, {"study": "", "study_name": "t"})
+    w = RunWriter(path, "runs/s/k12/navier-stokes_L0")
+    w.start({"scene": "", "fidelity": "navier-stokes", "level": 0, "knot": "[12]", "n_points": 1})
+    w.checkpoint([(1e3, np.zeros(3))], point=0)
+    saved = []
+
+    def save(state):
+        saved.append(len(saved) + 1)
+        if len(saved) == 3:
+            w.checkpoint_transient(state, point=0, elapsed=1.0)
+
+    j = CoupledJunction(sc)
+    try:
+        r1, run1 = us.integrate_unsteady(j, 2e3, options=opt, save=save)
+    finally:
+        j.close()
+    assert len(run1.t) == 6 and saved == list(range(1, 7)), (run1.t, saved)
+    state = w.transient(0)
+    j = CoupledJunction(sc)
+    try:
+        # the state comes back whole: packed again after unpacking, it is what was stored
+        uf = us.UnsteadyFluid(j.fluid)
+        uf.start()
+        uf.unpack(us._part(state, "fluid/"))
+        again = uf.packed()
+        uf.close()
+        assert set(again) == set(us._part(state, "fluid/"))
+        assert all(np.array_equal(v, state["fluid/" + k]) for k, v in again.items())
+        j.membrane.restore(us._unpack_membrane(us._part(state, "membrane/")))
+        again = us._pack_membrane(j.membrane.state())
+        assert set(again) == set(us._part(state, "membrane/")) and len(again) > 4  # the walls' motion too
+        assert all(np.array_equal(v, state["membrane/" + k]) for k, v in again.items())
+        with pytest.raises(InputError, match="dp = 2000 Pa, not 3000 Pa"):
+            us.integrate_unsteady(j, 3e3, options=opt, resume=state)
+        r2, run2 = us.integrate_unsteady(j, 2e3, options=opt, resume=state)
+    finally:
+        j.close()
+    assert run2.t == run1.t and run2.start_dp == run1.start_dp == 0.0
+    assert run2.Q[:3] == run1.Q[:3] and run2.coupling_iterations[:3] == run1.coupling_iterations[:3]
+    np.testing.assert_allclose(run2.Q, run1.Q, rtol=1e-6)
+    np.testing.assert_allclose(run2.zeta_center, run1.zeta_center, rtol=1e-5)
+    assert r2.Q == pytest.approx(r1.Q, rel=1e-6) and r2.coupling_iterations > sum(run1.coupling_iterations[:3])

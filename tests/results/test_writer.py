@@ -125,3 +125,62 @@ def test_the_unsteady_points_of_a_run_are_named_for_its_resume(tmp_path):
     for dp, u in ((24e3, 0), (28e3, 1), (32e3, 0), (36e3, 1)):
         w.append({"dp": dp, "Q": 1e-7, "converged": True, "unsteady": u})
     assert w.unsteady_points() == [28e3, 36e3]
+
+
+def test_an_unsteady_points_integration_state_comes_back_as_written_and_goes_with_its_point(tmp_path):
+    """`checkpoint_transient` keeps the state of an unsteady point in flight: read back by
+    `transient` exactly (nested names, 0-d values, empty and 2-D arrays), rewritten in place as
+    its series grow (24 hand-overs of 2 h do not grow the file by a copy each), names no longer
+    in the state dropped; it is read only for its own point, counts the point's elapsed time,
+    is unreadable while being written (its ``point`` -1), and goes with a new set of states
+    (`checkpoint`) and with the point's `append`."""
+    path = tmp_path / "r.h5"
+    create_store(path, {"study": "", "study_name": "t"})
+    w = RunWriter(path, "runs/s/k12/navier-stokes_L0")
+    w.start({"scene": "", "fidelity": "navier-stokes", "level": 0, "knot": "[12]", "n_points": 9})
+    rng = np.random.default_rng(2)
+    w.checkpoint([(28e3, rng.standard_normal(50))], point=8, elapsed=40.0)  # the failed steady attempt
+    assert w.transient(8) is None
+
+    def state(n):
+        return {
+            "dp": np.array(32e3),
+            "loop/since": np.array(3.0),
+            "fluid/upper/w": rng.standard_normal(6000),
+            "fluid/upper/x_hist1": rng.standard_normal((400, 3)),
+            "accelerator/V": np.zeros((0, 50)) if n < 2 else rng.standard_normal((n, 50)),
+            "accelerator/counts": np.arange(n, dtype=int),
+            "run/t": np.arange(10.0 * (n + 1)),
+            "recent/x": rng.standard_normal((min(10 * (n + 1), 150), 50)),
+        }
+
+    first = state(0)
+    w.checkpoint_transient(first, point=8, elapsed=100.0)
+    got = w.transient(8)
+    assert set(got) == set(first) and all(np.array_equal(got[k], v) for k, v in first.items())
+    assert got["accelerator/counts"].dtype.kind == "i" and got["accelerator/V"].shape == (0, 50)
+    assert w.carried_time(8) == 100.0 and w.transient(9) is None
+    size = path.stat().st_size
+    for n in range(1, 25):
+        last = state(n)
+        if n == 24:
+            del last["fluid/upper/x_hist1"], last["loop/since"]
+        w.checkpoint_transient(last, point=8, elapsed=100.0 + n)
+    got = w.transient(8)
+    assert set(got) == set(last) and all(np.array_equal(got[k], v) for k, v in last.items())
+    assert path.stat().st_size <= size + 24 * 6000 * 8 / 4, path.stat().st_size - size  # in place
+    with h5py.File(path, "a") as f:
+        f["runs/s/k12/navier-stokes_L0/checkpoint/transient"].attrs["point"] = -1  # killed while writing
+    assert w.transient(8) is None
+    w.checkpoint_transient(last, point=8, elapsed=130.0)
+    w.append({"dp": 32e3, "Q": 1e-7, "converged": True, "unsteady": 1})  # point 0 here: not point 8's
+    assert w.transient(8) is not None
+    w.checkpoint([(32e3, rng.standard_normal(50))], point=8)
+    assert w.transient(8) is None
+    w.checkpoint([(32e3, rng.standard_normal(50))], point=1)
+    w.checkpoint_transient(last, point=1, elapsed=1.0)
+    assert w.transient(1) is not None
+    w.append({"dp": 36e3, "Q": 1e-7, "converged": True, "unsteady": 1})  # point 1 stored
+    assert w.transient(1) is None
+    with h5py.File(path, "r") as f:
+        assert "transient" not in f["runs/s/k12/navier-stokes_L0/checkpoint"]

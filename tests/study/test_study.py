@@ -273,6 +273,48 @@ def test_a_point_killed_in_its_substeps_resumes_them_without_a_new_first_attempt
         assert g["Q"][2] == pytest.approx(before[run]["Q"][2], rel=1e-5)
 
 
+@pytest.mark.fem
+def test_a_point_killed_in_its_unsteady_integration_is_handed_its_state_back(three_points, tmp_path, monkeypatch):
+    """A kill while the last point was integrated in time leaves its integration state in the
+    run's checkpoint (`RunWriter.checkpoint_transient`): the resumed study hands that state to
+    the point (`CoupledJunction.solve`'s ``transient``), says its steady attempt failed before
+    (not repeated), gives it a ``save`` that keeps the next state for that point, and the stored
+    point takes the state away."""
+    from fsi_knot.coupled.junction import CoupledJunction
+    from fsi_knot.results.writer import RunWriter
+
+    p, out = copy_of(three_points, tmp_path)
+    run = "runs/paper_conforming/k12/lubrication_L0"
+    with h5py.File(out, "a") as f:
+        g = f[run]
+        g.attrs["n_done"], g.attrs["status"] = 2, "running"
+        z = g["checkpoint/zeta_dofs"][()]
+        g.attrs["notes"] = "{}"
+    w = RunWriter(out, run)
+    w.checkpoint([(0.0, z[0]), (20e3, z[1])], point=2, elapsed=50.0)  # after the failed steady attempt
+    planted = {"dp": np.array(40e3), "run/t": np.arange(5.0), "fluid/upper/w": np.ones(7)}
+    w.checkpoint_transient(planted, point=2, elapsed=80.0)
+    seen, original = [], CoupledJunction.solve
+
+    def solve(self, dp, callback=None, checkpoint=None, first_failed=False, sequence=(), transient=None):
+        if dp == 40e3 and self.scene.name.endswith("conforming") and transient is not None:
+            save, resume = transient
+            seen.append((dp, first_failed, None if resume is None else dict(resume)))
+            save({**planted, "run/t": np.arange(6.0)})
+            assert w.transient(2)["run/t"].size == 6
+        return original(self, dp, callback, checkpoint, False, sequence)
+
+    monkeypatch.setattr(CoupledJunction, "solve", solve)
+    run_study(load_study(p), out, resume=True, progress=False)
+    assert len(seen) == 1
+    dp, first_failed, resume = seen[0]
+    assert first_failed and set(resume) == set(planted)
+    assert all(np.array_equal(resume[k], v) for k, v in planted.items())
+    with h5py.File(out, "r") as f:
+        assert f[run].attrs["n_done"] == 3 and "transient" not in f[run]["checkpoint"]
+        assert "includes 80 s before the interruption" in json.loads(f[run].attrs["notes"])["2"]
+
+
 @pytest.mark.slow
 def test_mpi_study_equals_serial(tmp_path):
     serial, par = run_study_serial_and_mpi(study_file(tmp_path, points=5), tmp_path)
