@@ -420,7 +420,7 @@ def test_a_failed_navier_stokes_first_attempt_goes_to_the_unsteady_rung_without_
 
     handed = []
 
-    def spy(junction, dp, steady=None, options=None, progress=None):
+    def spy(junction, dp, steady=None, options=None, progress=None, save=None, resume=None):
         handed.append((dp, steady.message))
         return PointResult(dp=dp, converged=True, unsteady=True, message="unsteady")
 

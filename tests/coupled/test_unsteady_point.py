@@ -329,19 +329,21 @@ def test_a_failed_navier_stokes_point_goes_to_the_unsteady_rung(monkeypatch, flu
     """`CoupledJunction.solve`: the steady solve first; only a Navier-Stokes point that failed
     is handed to `solve_unsteady`, with the failed result (its message goes into the point's),
     and the point's wall time counts both (the conforming 32 kPa point at level 1 stored its
-    882 s of integration, not the 19 min of the steady attempt before it)."""
+    882 s of integration, not the 19 min of the steady attempt before it); the caller's
+    checkpoints of the integration (``transient``: its save and the state to resume) are passed on."""
     seen = []
 
-    def spy(junction, dp, steady=None, options=None, progress=None):
-        seen.append((dp, steady.message))
+    def spy(junction, dp, steady=None, options=None, progress=None, save=None, resume=None):
+        seen.append((dp, steady.message, save, resume))
         return PointResult(dp=dp, converged=True, unsteady=True, message="unsteady", wall_time=20.0)
 
     monkeypatch.setattr(us, "solve_unsteady", spy)
     fake, calls = fake_junction(fluid, converged)
-    r = CoupledJunction.solve(fake, 3000.0)
+    save, state = print, {"dp": 3000.0}
+    r = CoupledJunction.solve(fake, 3000.0, transient=(save, state))
     # a Navier-Stokes point continues in time (no pressure sub-steps), other rungs sub-step
     assert calls == [("steady", 3000.0, fluid == "navier-stokes")]
-    assert (seen == [(3000.0, "steady attempt")]) == unsteady
+    assert (seen == [(3000.0, "steady attempt", save, state)]) == unsteady
     assert r.unsteady == unsteady
     assert r.wall_time == (120.0 if unsteady else 100.0)
 
