@@ -842,6 +842,7 @@ def integrate_unsteady(
         )
     elif status == "failed":
         out.message = f"failed: unsteady step at t = {1e3 * t_end:.3g} ms did not converge ({msg}){before}"
+        out.message += _partial_mean(run, opt)
         out.converged = False
         junction._reset_membrane()
     elif status == "settled":
@@ -894,6 +895,20 @@ def integrate_unsteady(
     out.wall_time = time.perf_counter() - t_wall
     log.info("dp = %g Pa: %s (%d steps, %.0f s)", dp, out.message, len(run.t), out.wall_time)
     return out, run
+
+
+def _partial_mean(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
+    """What a failed point had integrated, for its message: the time mean and rms of Q over the
+    last `window` after the ramp (or as much of it as there is), '' before the ramp's end."""
+    if len(run.t) < 2 or run.t[-1] <= opt.ramp:
+        return ""
+    t_end = run.t[-1]
+    w = min(opt.window, t_end - opt.ramp)
+    m, rms = time_mean(run.t, run.Q, t_end - w, t_end)
+    return (
+        f"; before it, from {1e3 * (t_end - w):.3g} to {1e3 * t_end:.3g} ms, Q averaged {m:.6g} m^3/s "
+        f"(rms {rms / abs(m):.1e} of it; not stationary by the stopping rule)"
+    )
 
 
 #: the step controller's and the probe's state in a checkpoint (`integrate_unsteady`'s ``save``)

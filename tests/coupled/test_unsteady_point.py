@@ -607,3 +607,17 @@ def test_an_unsteady_point_resumed_from_its_checkpoint_takes_the_steps_the_unint
     np.testing.assert_allclose(run2.Q, run1.Q, rtol=1e-6)
     np.testing.assert_allclose(run2.zeta_center, run1.zeta_center, rtol=1e-5)
     assert r2.Q == pytest.approx(r1.Q, rel=1e-6) and r2.coupling_iterations > sum(run1.coupling_iterations[:3])
+
+
+def test_a_failed_points_message_keeps_the_time_mean_it_had_integrated():
+    """A point whose step fails after the ramp says what it had: the time mean and rms of Q over
+    the last window after the ramp (as much of it as there is: here 3 ms of a sine about 2e-7),
+    the numbers a long integration should not lose; before the ramp's end nothing is claimed."""
+    opt = us.UnsteadyOptions(ramp=2e-3, window=15e-3)
+    t = np.arange(1, 51) * 1e-4
+    run = us.UnsteadyRun(t=list(t), Q=list(2e-7 * (1 + 0.01 * np.sin(2 * np.pi * 1e3 * t))))
+    text = us._partial_mean(run, opt)
+    m, rms = us.time_mean(run.t, run.Q, 2e-3, 5e-3)
+    assert f"from 2 to 5 ms, Q averaged {m:.6g} m^3/s" in text and f"rms {rms / m:.1e}" in text
+    assert abs(m / 2e-7 - 1) < 1e-3
+    assert us._partial_mean(us.UnsteadyRun(t=list(t[:15]), Q=run.Q[:15]), opt) == ""
