@@ -187,6 +187,8 @@ class IQNILS(Accelerator):
         if not V:
             return None, None
         V, W = np.column_stack(V), np.column_stack(W)
+        # at most as many columns as unknowns (the newest): more are dependent, and R not square
+        V, W = V[:, : V.shape[0]], W[:, : W.shape[0]]
         while V.shape[1]:
             Q, R = np.linalg.qr(V, mode="reduced")
             d = np.abs(np.diag(R))

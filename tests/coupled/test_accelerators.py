@@ -307,3 +307,17 @@ def test_an_accelerator_restored_from_its_state_takes_the_same_iterations(method
     want, got, other = iterates(acc), iterates(copy), iterates(fresh)
     assert len(got) == len(want) and all(np.allclose(a, b, rtol=1e-12, atol=1e-12) for a, b in zip(got, want))
     assert len(other) != len(want) or not all(np.allclose(a, b) for a, b in zip(other, want))
+
+
+def test_iqn_ils_keeps_at_most_as_many_columns_as_unknowns():
+    """A map of 3 unknowns that never settles (a fresh perturbation at every evaluation, as an
+    inexact inner solve gives) piles up more secant columns than unknowns: the least squares
+    keeps the newest 3 (more are dependent; with them R was not square and the update raised
+    numpy's LinAlgError instead of iterating on)."""
+    rng = np.random.default_rng(7)
+    A = np.diag([-0.8, 0.3, 0.5])
+    G = lambda x: (A @ x + 1.0 + 1e-3 * rng.standard_normal(3), 0.0, None)
+    opt = CouplingOptions(method="iqn-ils", tol=1e-12, max_iterations=25, stall_window=0)
+    res = solve_fixed_point(G, np.zeros(3), make_accelerator(opt), opt)
+    assert not res.converged and res.iterations == 25
+    assert np.allclose(res.x, np.linalg.solve(np.eye(3) - A, np.ones(3)), atol=0.05)
