@@ -228,6 +228,12 @@ def _run_text(g, rec) -> str:
         + f", membrane {rec.membrane or '?'}, walls {rec.walls or '?'}"
         + f"; status {rec.status or '?'}, {rec.n_done}/{rec.n_points} point(s), {rec.n_failed} failed",
     ]
+    if rec.in_flight:
+        fl = rec.in_flight
+        lines.append(
+            f"  in flight: point {fl['point']} (dp {fl['dp'] / 1e3:g} kPa), unsteady, {1e3 * fl['t']:.3g} ms "
+            f"integrated in {fl['steps']} steps at its last checkpoint (--resume continues it)"
+        )
     if rec.grid:
         lines.append("  grid: " + ", ".join(f"{k} = {format_grid_value(k, v)}" for k, v in rec.grid.items()))
     lines += [f"  {s}" for s in scene_summary(R.scene_of(g))]

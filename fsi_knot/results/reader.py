@@ -154,6 +154,10 @@ class RunRecord:
         The membrane law (``fvk``, ``neo-hookean``; ``reduced`` for a reduced run) and the wall model
         (``rigid``, ``compliant``) of the run: its attributes, or (files written before them) its
         stored scene's; ``""`` if neither says.
+    in_flight : dict
+        The unsteady point being integrated when the run was last checkpointed
+        (``checkpoint/transient``): ``point`` (index), ``dp`` [Pa], ``t`` (time integrated, s),
+        ``steps``; empty if none.
     """
 
     path: str
@@ -178,6 +182,7 @@ class RunRecord:
     n_outside: int | None = None
     membrane: str = ""
     walls: str = ""
+    in_flight: dict = field(default_factory=dict)
 
     @property
     def n_failed(self) -> int:
@@ -235,6 +240,15 @@ def run_record(g: h5py.Group) -> RunRecord:
     rec.has_fields = isinstance(fg, h5py.Group) and all(k in fg for k in ("points", "cells", "zeta"))
     rec.warnings = run_warnings(g)
     rec.membrane, rec.walls = run_models(g)
+    tr = g.get("checkpoint/transient")
+    if isinstance(tr, h5py.Group) and int(tr.attrs.get("point", -1)) >= n and "run/t" in tr:
+        t = np.asarray(tr["run/t"])
+        rec.in_flight = {
+            "point": int(tr.attrs["point"]),
+            "dp": float(tr.attrs.get("dp", math.nan)),
+            "t": float(t[-1]) if t.size else 0.0,
+            "steps": int(t.size),
+        }
     if isinstance(g.get("validity"), h5py.Dataset):
         v = dataset(g, "validity", n)
         rec.n_outside = int(np.count_nonzero(np.isfinite(v) & (v != 0)))

@@ -489,3 +489,25 @@ def test_unsteady_points_are_stored_and_shown_as_time_means(tmp_path, capsys):
     rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["0"], ["1"], ["2"])]
     assert [r[-2] for r in rows] == ["yes", "mean", "NO"]  # conv, then the validity flags
     assert "point 1 (212 Hz, rms 2 % of Q)" in out
+
+
+def test_browse_names_the_unsteady_point_in_flight(tmp_path, capsys):
+    """A run killed (or still running) while integrating an unsteady point: browse names that
+    point, its pressure and how far its last checkpoint got (text and JSON); once the point is
+    stored, nothing is in flight."""
+    path = new_file(tmp_path / "f.h5")
+    w = RunWriter(path, RUN)
+    attrs = {"scene": SCENE_TEXT, "scene_name": "paper_conforming", "scene_id": RUN.split("/")[1]}
+    w.start({**attrs, "knot": "[12]", "fidelity": "navier-stokes", "level": 0, "grid": {}, "n_points": 3})
+    w.append({"dp": 1e4, "Q": 1e-7, "converged": True})
+    w.checkpoint([(1e4, np.zeros(5))], point=1, elapsed=30.0)
+    w.checkpoint_transient({"dp": np.array(3.2e4), "run/t": np.arange(1, 55) * 7e-5}, point=1, elapsed=90.0)
+    assert main(["browse", str(path), RUN]) == 0
+    out = capsys.readouterr().out
+    assert "in flight: point 1 (dp 32 kPa), unsteady, 3.78 ms integrated in 54 steps" in out
+    assert main(["browse", str(path), "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)["runs"][0]
+    assert rec["in_flight"] == {"point": 1, "dp": 3.2e4, "t": pytest.approx(3.78e-3), "steps": 54}
+    w.append({"dp": 3.2e4, "Q": 1e-7, "converged": True, "unsteady": 1})
+    assert main(["browse", str(path), RUN]) == 0
+    assert "in flight" not in capsys.readouterr().out
