@@ -167,15 +167,13 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
         out = []
         seg = None
 
-        def beyond(p_out: float) -> float:
+        def outside(p_out: float) -> int:
+            """+1 above the segment's table, -1 below it, 0 inside (or no table)."""
             t = getattr(seg, "table", None)
-            if t is not None and not t.lo <= p_out <= t.hi:
-                return math.inf if p_out > t.hi else -math.inf
-            return math.inf if Q > 0 else -math.inf  # the inlet pressure a flow needs is beyond
+            return 0 if t is None or t.lo <= p_out <= t.hi else (1 if p_out > t.hi else -1)
 
         def through(p_out: float) -> float:
-            t = getattr(seg, "table", None)
-            if t is not None and not t.lo <= p_out <= t.hi:  # also at Q = 0 (a zero drop is not checked)
+            if outside(p_out):  # also at Q = 0 (a zero drop is not checked)
                 raise InputError("outside the table")
             return p_out + seg.drop(Q, p_out)
 
@@ -190,8 +188,8 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
                 p = through(p)
                 p += Q * net.R_tube
                 out.append((p_in, p_out))
-        except InputError:
-            return beyond(p), None
+        except InputError:  # p: the segment's outlet end; inside, the inlet a flow needs is beyond
+            return (outside(p) or (1 if Q > 0 else -1)) * math.inf, None
         return p, out[::-1]
 
     if dp == 0 and all(c == 0 for _, _, c in channels):

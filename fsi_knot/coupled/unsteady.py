@@ -662,7 +662,8 @@ def integrate_unsteady(
     scale = 1e-12 * max(dev.upper.height, dev.lower.height)
     if resume is not None:
         _check_resume(resume, dp, junction)
-        x, run.start_dp = np.asarray(resume["x"], float).copy(), float(resume["start_dp"])
+        # the last step's coupled state: the newest of the predictor's
+        x, run.start_dp = np.asarray(resume["zetas/x"][0], float).copy(), float(resume["start_dp"])
     else:
         x, run.start_dp = _initial_state(junction, dp)
     # one contact penalty for all the coupling iterations of the point, as the steady point's
@@ -719,7 +720,6 @@ def integrate_unsteady(
             return {
                 "dp": np.array(float(dp)),
                 "start_dp": np.array(run.start_dp),
-                "x": fp.x.copy(),
                 **{"fluid/" + k: v for k, v in ufluid.packed().items()},
                 **{"membrane/" + k: v for k, v in _pack_membrane(junction.membrane.state()).items()},
                 **{"accelerator/" + k: v for k, v in accelerator.state().items()},
@@ -929,7 +929,7 @@ def _pack_membrane(saved) -> dict:
 
 
 def _unpack_membrane(state) -> tuple:
-    motion = {k[len("motion/") :]: np.asarray(v) for k, v in state.items() if k.startswith("motion/")}
+    motion = {k: np.asarray(v) for k, v in _part(state, "motion/").items()}
     return np.asarray(state["w"]), np.asarray(state["q"]), np.asarray(state["nodal"]), float(state["k"]), motion
 
 
@@ -945,9 +945,9 @@ def _check_resume(state, dp: float, junction) -> None:
     """A checkpoint is resumed at its own pressure, on a junction of its own size."""
     if float(state["dp"]) != float(dp):
         raise InputError(f"unsteady resume: the checkpoint is of dp = {float(state['dp']):g} Pa, not {dp:g} Pa")
-    n = len(junction.bounds.upper)
-    if np.asarray(state["x"]).shape != (n,):
-        raise InputError(f"unsteady resume: the checkpoint's state has {np.asarray(state['x']).size} values, not {n}")
+    n, x = len(junction.bounds.upper), np.asarray(state["zetas/x"])
+    if x.ndim != 2 or x.shape[1] != n:
+        raise InputError(f"unsteady resume: the checkpoint's state has {x.shape[-1]} values, not {n}")
 
 
 def approaching(t, Q, t_since: float, opt: UnsteadyOptions, tol: float | None = None) -> bool:

@@ -158,7 +158,8 @@ def run_coupled(
             n0 = w.start(_run_attrs(spec), reduced_curve=_reduced(spec), fields_mesh=mesh, extra=extra)
             seeds = w.seeds()
         n0 = comm.bcast(n0, root=0)
-        flow = w.flow_seed() if root and comm.size == 1 else None  # a rank's own values: serial only
+        serial = comm.size == 1  # a rank's own values (flows, an integration's state): serial only
+        flow = w.flow_seed() if root and serial else None
         unsteady = comm.bcast(w.unsteady_points() if root else None, root=0)
         junction.seed(comm.bcast(seeds, root=0), flow=flow, unsteady=unsteady)
         checks = _Warnings(spec.scene)
@@ -179,13 +180,11 @@ def run_coupled(
                     point=i,
                     elapsed=carried + time.perf_counter() - t0,
                     sequence=sequence,
-                    flow=junction.flow_seed() if comm.size == 1 else None,
+                    flow=junction.flow_seed() if serial else None,
                 )
 
             # an unsteady point keeps its integration state in the checkpoint as it goes, and a
-            # resumed one continues from it (one process: the states are a rank's own values)
-            serial = comm.size == 1
-
+            # resumed one continues from it
             def save(state, i=i, t0=t0, carried=carried):
                 w.checkpoint_transient(state, point=i, elapsed=carried + time.perf_counter() - t0)
 
