@@ -35,6 +35,9 @@ class PortPressures:
     upper_out: float
     lower_in: float
     lower_out: float
+    #: False: a coupling iterate's projected chain (`JunctionNetwork.solve` with ``project``),
+    #: whose drops do not sum to dp: not a solution, only a bounded evaluation
+    exact: bool = True
 
     @property
     def dp_upper(self) -> float:
@@ -89,15 +92,31 @@ class JunctionNetwork:
         return 4 * self.R_tube + 2 * self.R_straight_upper + 2 * self.R_straight_lower
 
     def solve(
-        self, dp: float, R_upper: float, R_lower: float, offset_upper: float = 0.0, offset_lower: float = 0.0
+        self,
+        dp: float,
+        R_upper: float,
+        R_lower: float,
+        offset_upper: float = 0.0,
+        offset_lower: float = 0.0,
+        project: bool = False,
     ) -> PortPressures:
         """Flow and port pressures for applied pressure ``dp`` (Pa) and meshed parts whose drops are
         ``R Q + offset`` (Pa s/m^3, Pa; offset 0: a resistance; an affine law: the linearisation of
-        a nonlinear channel)."""
+        a nonlinear channel). ``project``: where no flow keeps the compliant chain inside its
+        segments' tables (a `SolverError` otherwise), return the projected chain (`_project_chain`,
+        ``exact`` False) instead: a coupling iterate then still has bounded drops and loads."""
         if self.segments is not None:
-            Q, ports = _solve_chain(self, dp, [("upper", R_upper, offset_upper), ("lower", R_lower, offset_lower)])
+            chain = [("upper", R_upper, offset_upper), ("lower", R_lower, offset_lower)]
+            try:
+                Q, ports = _solve_chain(self, dp, chain)
+                exact = True
+            except SolverError:
+                if not project:
+                    raise
+                Q, ports = _project_chain(self, dp, chain)
+                exact = False
             (ui, uo), (li, lo) = ports
-            return PortPressures(Q, ui, uo, li, lo)
+            return PortPressures(Q, ui, uo, li, lo, exact)
         Q = (dp - offset_upper - offset_lower) / (self.R_lumped + R_upper + R_lower)
         ui = dp - Q * (self.R_tube + self.R_straight_upper)
         uo = ui - (Q * R_upper + offset_upper)
@@ -247,3 +266,57 @@ def _solve_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float
         )
     shift = -p0
     return Q, [(pi + shift, po + shift) for pi, po in ports]
+
+
+def _project_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[float, list]:
+    """`_solve_chain`'s walk with every segment's pressures held inside its table: the outlet-end
+    pressure a segment sees is clipped to the table, and a flow that needs an inlet pressure
+    beyond it gets the table's end. The walk's inlet pressure is then continuous and strictly
+    increasing in Q (the tubes' ``Q Rc``), so one Q matches ``dp`` whatever the meshed parts'
+    offsets. The channels' pressures returned are clipped to the tables too: their drops, and
+    the load they give the membrane, stay within the pressures the walls are tabulated for.
+
+    Not a solution of the chain where a clip acts (the drops then do not follow the segments'
+    laws): the evaluation of a coupling iterate whose staged channel laws no flow through the
+    chain serves (each pins its own flux where dQ/d(drop) is small), which would otherwise fail
+    the iterate. Where `_solve_chain` has a solution no clip acts and both agree (tested)."""
+    from scipy.optimize import brentq
+
+    p0 = max(0.0, -dp)
+
+    def end(seg, Q: float, p_out: float) -> tuple[float, float]:
+        t = seg.table
+        pc = min(max(p_out, t.lo), t.hi)
+        try:
+            return pc, pc + seg.drop(Q, pc)
+        except InputError:  # the inlet pressure Q needs is beyond the table
+            return pc, t.hi if Q > 0 else t.lo
+
+    def walk(Q: float):
+        p, out = p0, []
+        for side, R, c in reversed(channels):
+            seg = net.straight(side)
+            t = seg.table
+            _, p = end(seg, Q, p + Q * net.R_tube)
+            p_out = p
+            p_in = min(max(p + Q * R + c, t.lo), t.hi)
+            _, p = end(seg, Q, p + Q * R + c)
+            p += Q * net.R_tube
+            out.append((p_in, p_out))
+        return p, out[::-1]
+
+    target = p0 + dp
+    f = lambda Q: walk(Q)[0] - target
+    scale = max(abs(dp), 1.0) / (4 * net.R_tube)  # a flow at which the tubes alone drop |dp|
+    a, b = -scale, scale
+    for _ in range(200):
+        if f(a) <= 0:
+            break
+        a *= 2
+    for _ in range(200):
+        if f(b) >= 0:
+            break
+        b *= 2
+    Q = brentq(f, a, b, xtol=1e-18, rtol=1e-13, maxiter=200)
+    _, ports = walk(Q)
+    return Q, [(pi - p0, po - p0) for pi, po in ports]

@@ -165,6 +165,11 @@ class UnsteadyOptions:
     # the next step (`after_retry`); off until measured on the points the default got through
     keep_short: bool = False
     network_inertia: bool = True  # the lumped network's tubes and straight segments carry inertia
+    # a coupling iterate whose staged channel laws no flow through the compliant chain serves
+    # (`network._solve_chain`: a straight segment leaves its table) is evaluated with the chain
+    # projected onto the tables (`network._project_chain`: bounded drops and loads, never a
+    # converged step) instead of failing the iterate; False: it fails, and the coupling retreats
+    project_chain: bool = True
     # the applied pressure goes from the start point's to dp over this time (s), smoothly: a jump
     # moves the quasi-static membrane in one step against the fluid's inertia (added mass), and
     # the coupling of that step, without a secant history yet, took more than 30 iterations
@@ -269,10 +274,10 @@ class InertialNetwork:
     def set_rate(self, a0: float, h: float) -> None:
         self.a0, self.h = float(a0), float(h)
 
-    def solve(self, dp, R_upper, R_lower, offset_upper=0.0, offset_lower=0.0) -> PortPressures:
+    def solve(self, dp, R_upper, R_lower, offset_upper=0.0, offset_lower=0.0, project=False) -> PortPressures:
         net = self.network
         if net.segments is not None or (self.a0 == 0.0 and self.h == 0.0):
-            return net.solve(dp, R_upper, R_lower, offset_upper, offset_lower)
+            return net.solve(dp, R_upper, R_lower, offset_upper, offset_lower, project)
         It, Iu, Il = self.I_tube, self.I_upper, self.I_lower
         Q = (dp - offset_upper - offset_lower - self.inertance * self.h) / (
             net.R_lumped + self.inertance * self.a0 + R_upper + R_lower
@@ -445,7 +450,7 @@ class UnsteadyFluid:
                 R = {side: 1.0 / laws[side][1] for side in SIDES}
                 c = {side: drops0[side] - laws[side][0] * R[side] for side in SIDES}
                 solver = self.inertial.solve if self.inertial is not None else network.solve
-                net = solver(dp, R["upper"], R["lower"], c["upper"], c["lower"])
+                net = solver(dp, R["upper"], R["lower"], c["upper"], c["lower"], project=self.project)
                 drops = {"upper": net.dp_upper, "lower": net.dp_lower}
                 flows = {side: self.channels[side].commit_step(drops[side]) for side in SIDES}
                 worse = [side for side in SIDES if not flows[side].residual <= max(r_start[side], 1e-300)]
@@ -485,7 +490,7 @@ class UnsteadyFluid:
         return Q0, S
 
     def consistent(self, net: PortPressures, flows: dict, tol: float) -> bool:
-        return all(
+        return net.exact and all(
             self.channels[side].step_converged(f.residual) and abs(f.Q_out / net.Q - 1) <= tol
             for side, f in flows.items()
         )
@@ -507,6 +512,7 @@ class UnsteadyFluid:
     # ports follow the flow's direction over a step, not the drop's sign (`UnsteadyChannel`)
     forcing = 1.0
     coupling_tol = 1e-6  # the deflection's tolerance (`UnsteadyOptions.tol`)
+    project = True  # the compliant chain projected at iterates it cannot serve (`UnsteadyOptions.project_chain`)
 
     def flow_state(self):
         """None: the transient's state is the integrators' (`history`), not a steady start."""
@@ -645,6 +651,7 @@ def integrate_unsteady(
     recent = []  # (t, deflection) of the last window's steps: the time-mean deflection
     ufluid = UnsteadyFluid(junction.fluid, opt.time)
     ufluid.coupling_tol = opt.tol
+    ufluid.project = opt.project_chain
     copt = CouplingOptions(
         method="iqn-ils",
         tol=opt.tol,

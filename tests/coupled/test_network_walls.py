@@ -315,3 +315,61 @@ def test_a_chain_whose_offsets_take_small_flows_beyond_the_table_is_solved(dp):
     assert n.dp_upper == pytest.approx(Q * R + cu, rel=1e-9) and n.dp_lower == pytest.approx(Q * R + cl, rel=1e-9)
     with pytest.raises(SolverError, match="no flow through the compliant-wall chain"):
         net.solve(dp, R, R, *((10e3, -60e3) if dp > 0 else (-60e3, 120e3)))
+
+
+@pytest.mark.parametrize("dp", [3e3, 4e4, -2.5e4])
+def test_the_projected_chain_is_the_chain_where_a_flow_serves_it(nets, dp):
+    """`_project_chain` (the unsteady coupling's evaluation of iterates the chain cannot serve)
+    clips nothing where `_solve_chain` has a solution: the same Q and port pressures, on the
+    paper's compliant segments with affine channel laws of either sign of offset."""
+    from fsi_knot.coupled.network import _project_chain, _solve_chain
+
+    soft = nets[2]
+    chain = [("upper", 3e10, 0.2 * dp), ("lower", 6e10, -0.1 * dp)]
+    Q, ports = _solve_chain(soft, dp, chain)
+    Qp, ports_p = _project_chain(soft, dp, chain)
+    assert Qp == pytest.approx(Q, rel=1e-9)
+    np.testing.assert_allclose(np.ravel(ports_p), np.ravel(ports), rtol=1e-9, atol=1e-6 * abs(dp))
+    assert soft.solve(dp, 3e10, 6e10, 0.2 * dp, -0.1 * dp, project=True).exact
+
+
+@pytest.mark.parametrize("dp", [30e3, -30e3])
+def test_the_projected_chain_is_bounded_and_continuous_where_no_flow_serves_it(dp):
+    """The lower channel's offset swept past the point where no flow keeps the chain inside its
+    tables (the last case of the test above): `solve` fails there, with ``project`` it returns
+    an evaluation marked inexact whose pressures stay inside the table (in the outlet-at-0
+    gauge) and whose Q joins the exact branch without a jump (a coupled map the quasi-Newton
+    iteration can take secants of). Where a flow serves, it is the solution, marked exact."""
+    Rt, Rs, R = 1e10, 1e10, 1e12
+    seg = _TabledSegment(Rs, lo=-20e3, hi=100e3)
+    net = JunctionNetwork(R_tube=Rt, R_straight_upper=100 * Rs, R_straight_lower=100 * Rs, segments=(seg, seg))
+    p0 = max(0.0, -dp)
+    cu = 10e3 if dp > 0 else -60e3
+    cls = np.linspace(-30e3, -60e3, 61) if dp > 0 else np.linspace(80e3, 120e3, 81)
+    Qs, exact = [], []
+    for cl in cls:
+        n = net.solve(dp, R, R, cu, cl, project=True)
+        try:
+            ref = net.solve(dp, R, R, cu, cl)
+        except SolverError:
+            ref = None
+        assert n.exact == (ref is not None)
+        if ref is not None:
+            assert n.Q == pytest.approx(ref.Q, rel=1e-9) and n.lower_in == pytest.approx(ref.lower_in, rel=1e-9)
+        pressures = np.array([n.upper_in, n.upper_out, n.lower_in, n.lower_out]) + p0
+        assert np.all(pressures >= -20e3 - 1e-6) and np.all(pressures <= 100e3 + 1e-6)
+        Qs.append(n.Q)
+        exact.append(n.exact)
+    assert any(exact) and not all(exact)  # the sweep crosses the edge
+    jumps = np.abs(np.diff(Qs))
+    assert jumps.max() <= 3 * np.median(jumps[np.array(exact[1:]) & np.array(exact[:-1])])
+
+
+def test_an_inexact_chain_is_never_a_converged_step():
+    """`UnsteadyFluid.consistent`: a step whose last evaluation had the chain projected is not
+    accepted whatever its channels say (they are not asked)."""
+    from fsi_knot.coupled.network import PortPressures
+    from fsi_knot.coupled.unsteady import UnsteadyFluid
+
+    net = PortPressures(1e-7, 3e4, 2e4, 1e4, 0.0, exact=False)
+    assert UnsteadyFluid.consistent(object(), net, {"upper": None, "lower": None}, 1e-6) is False
