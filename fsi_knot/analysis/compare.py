@@ -389,10 +389,11 @@ class Curves:
 
     ``scene`` is the numbered knots' unit, ``rectifier`` the [AB] unit, both at the stated
     constants; ``points`` the points already solved (dicts of `POINT_FIELDS`, e.g. read back from
-    a comparison file: a resumed run solves only the others); ``on_point(point)`` is called after
-    every new point (to store it). A sweep is solved in order of increasing |dp| per sign with one
-    solver, each point predicted from the previous ones; points that do not converge are kept
-    (``converged`` False) and left out of the curves.
+    a comparison file: a resumed run solves only the others, its predictor seeded with their
+    converged states, `_seed`); ``on_point(point)`` is called after every new point (to store
+    it). A sweep is solved in order of increasing |dp| per sign with one solver, each point
+    predicted from the previous ones; points that do not converge are kept (``converged`` False)
+    and left out of the curves.
     """
 
     scene: Scene
@@ -436,21 +437,51 @@ class Curves:
         log.info("%s on %s at %s = %.5g: %d point(s)", knot, rung.name, self.constant, value, len(todo))
         with coupled_solver(sc, MPI.COMM_SELF) as s:
             for sign in (1, -1):
-                for dp in sorted((d for d in todo if np.sign(d) == sign), key=abs):
+                mine = sorted((d for d in todo if np.sign(d) == sign), key=abs)
+                if mine:
+                    self._seed(s, knot, rung, value, mine[0])
+                for dp in mine:
                     try:
                         r = s.solve(float(dp))
                     except (SolverError, InputError, FloatingPointError) as exc:  # one point lost, not the run
                         self._add(knot, rung, value, dp, None, message=f"{type(exc).__name__}: {exc}")
                         continue
-                    volume = math.nan
+                    volume, state = math.nan, None
                     if r.converged:
+                        state = next((x for d, x in s.converged_states() if d == float(dp)), None)
                         try:
                             volume = membrane_volume(s.membrane_maps())
                         except Exception as exc:  # the volume is a by-product: never lose the point for it
                             log.warning("%s at %g Pa: no membrane volume (%s)", knot, dp, exc)
-                    self._add(knot, rung, value, dp, r, volume=volume, scene=sc)
+                    self._add(knot, rung, value, dp, r, volume=volume, scene=sc, state=state)
 
-    def _add(self, knot, rung, value, dp, r, volume=math.nan, message="", scene=None) -> None:
+    def _seed(self, solver, knot: str, rung: Rung, value: float, first: float) -> None:
+        """Start ``solver``'s predictor from the stored converged points of this sweep (knot, rung,
+        constant value) of ``first``'s sign below it, as an unbroken sweep would have it: a resumed
+        run's first new point is then predicted from its neighbours, not solved from a flat
+        membrane (and an unsteady one starts from the nearest steady state, not from rest). The
+        points' coupled states are those their own solver converged to (``"_state"``); without
+        any, nothing is seeded."""
+        same = [
+            p
+            for p in self.points
+            if p.get("_state") is not None
+            and p.get("converged")
+            and (p["knot"], p["rung"], p["constant"]) == (knot, rung.name, self.constant)
+            and _round(p["value"]) == _round(value)
+            and np.sign(p["dp"]) == np.sign(first)
+            and abs(p["dp"]) < abs(first)
+        ]
+        if not same:
+            return
+        same.sort(key=lambda p: abs(p["dp"]))
+        log.info("%s at %s = %.5g: predictor seeded with %d stored point(s)", knot, self.constant, value, len(same))
+        solver.seed(
+            [(float(p["dp"]), p["_state"]) for p in same[-4:]],
+            unsteady=[float(p["dp"]) for p in same if p.get("unsteady")],
+        )
+
+    def _add(self, knot, rung, value, dp, r, volume=math.nan, message="", scene=None, state=None) -> None:
         p = {f: math.nan for f in POINT_FIELDS}
         p.update(knot=knot, rung=rung.name, constant=self.constant, value=float(value), dp=float(dp), kind="point")
         if r is None:
@@ -472,6 +503,8 @@ class Curves:
                 error_parts=json.dumps(err),
                 message=r.message,
             )
+            if state is not None:
+                p["_state"] = state
         self.points.append(p)
         log.info(
             "%s %+.4g Pa: Q = %.5g ml/min (%s)", knot, dp, p["Q"] / ML_MIN, "converged" if p["converged"] else "failed"

@@ -72,6 +72,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", default="results/experiments.h5", help="comparison file (HDF5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.add_argument("--resume", action="store_true", help="continue the run stored in the output file")
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="with --resume: solve the stored run's failed points again (kept as failed otherwise)",
+    )
     p.add_argument("--json", action="store_true", help="one JSON object on stdout (SI units)")
     p.set_defaults(func=cmd_compare)
 
@@ -82,6 +87,8 @@ def cmd_compare(args) -> int:
 
     if args.force and args.resume:
         raise InputError("--force and --resume: give one (--resume continues the stored run, --force starts again)")
+    if args.retry_failed and not args.resume:
+        raise InputError("--retry-failed: only with --resume (it solves a stored run's failed points again)")
     out = check_output_path(args.output, exists_ok=args.force or args.resume, what="comparison file")
     if args.level is not None:
         check_value("--level", args.level, LEVEL_META)
@@ -132,8 +139,8 @@ def cmd_compare(args) -> int:
         )
     except SolverError as exc:
         raise SolverError(
-            f"{exc}; the points solved so far are in {out} (--resume keeps a failed point as failed; "
-            "--force solves everything again)"
+            f"{exc}; the points solved so far are in {out} (--resume keeps a failed point as failed, "
+            "--resume --retry-failed solves it again; --force solves everything again)"
         ) from exc
     finally:
         if bar is not None:
@@ -160,7 +167,12 @@ def _resume(out, args) -> list:
         stored = a.get(key)
         if stored not in (None, "", mine):
             raise InputError(f"--resume: {out} holds a run with {key} = {stored!r}, not {mine!r}")
-    return d["points"]
+    points = d["points"]
+    if args.retry_failed:
+        failed = [p for p in points if not p.get("converged")]
+        log.info("--retry-failed: %d failed point(s) of %s solved again", len(failed), out)
+        points = [p for p in points if p.get("converged")]
+    return points
 
 
 def _write(out, c, args, force: bool) -> None:

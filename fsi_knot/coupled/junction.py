@@ -250,6 +250,11 @@ class CoupledJunction:
             dp, state, x = flow
             self._flows[float(dp)] = state if x is None else Transient(np.asarray(x, dtype=float).copy(), state)
 
+    def converged_states(self) -> list[tuple[float, np.ndarray]]:
+        """``(dp, coupled state)`` of the last converged points, copies (`seed`'s ``points``: a
+        later solver of the same scene and level restarts its predictor from them)."""
+        return [(d, np.asarray(x, dtype=float).copy()) for d, x in self._converged]
+
     def _record_flow(self, dp: float, state, unsteady: bool) -> None:
         """After the point ``dp`` joined the converged points: keep the flows of those points only,
         ``state`` (a `Fluid.flow_state`, an `unsteady.Transient` or None) as this point's, and

@@ -11,6 +11,9 @@ Layout (``docs/results.md``, "Comparison files")::
     /points/         one dataset per field of the solved points (format_version >= 2), one row
                      per point, in the order they were solved
     /curves/<name>/  datasets with a ``units`` attribute
+    /states/<i>      the coupled state (membrane deflection dofs, then the compliant window's
+                     wall profiles; m) of point i where it converged: a resumed run seeds its
+                     solver's predictor with them (a point's ``"_state"`` key, not a field)
 
 A comparison in progress is the same file written again after every point (`write_comparison`
 writes to a temporary name and moves it into place), so a killed run keeps every point solved.
@@ -85,6 +88,12 @@ def write_comparison(
                 g.attrs[k] = json.dumps(v) if isinstance(v, (dict, list, tuple)) else v
         if points:
             _write_points(f.create_group("points"), points)
+            states = [(i, p.get("_state")) for i, p in enumerate(points)]
+            if any(x is not None for _, x in states):
+                g = f.create_group("states")
+                for i, x in states:
+                    if x is not None:
+                        write_dataset(g, str(i), np.asarray(x, dtype=float), "m")
         c = f.create_group("curves")
         for name, data in (curves or {}).items():
             g = c.create_group(name)
@@ -94,7 +103,7 @@ def write_comparison(
 
 
 def _write_points(g: h5py.Group, points: Sequence[Mapping[str, Any]]) -> None:
-    names = list(points[0])
+    names = [n for n in points[0] if not n.startswith("_")]  # "_state": /states
     for name in names:
         values = [p.get(name) for p in points]
         if all(isinstance(v, (bool, np.bool_)) for v in values):
@@ -110,7 +119,8 @@ def _write_points(g: h5py.Group, points: Sequence[Mapping[str, Any]]) -> None:
 
 def read_points(f: h5py.File) -> list[dict]:
     """The solved points of an open comparison file (dicts, in the order they were solved; booleans
-    as bool, text as str); [] for a file without them."""
+    as bool, text as str; a converged point's coupled state under ``"_state"`` where stored); []
+    for a file without them."""
     g = f.get("points")
     if not isinstance(g, h5py.Group):
         return []
@@ -131,7 +141,13 @@ def read_points(f: h5py.File) -> list[dict]:
         else:
             cols[name] = [float(x) for x in a]
     n = min((len(v) for v in cols.values()), default=0)
-    return [{k: v[i] for k, v in cols.items()} for i in range(n)]
+    out = [{k: v[i] for k, v in cols.items()} for i in range(n)]
+    states = f.get("states")
+    if isinstance(states, h5py.Group):
+        for i, p in enumerate(out):
+            if str(i) in states:
+                p["_state"] = np.asarray(states[str(i)][()], dtype=float)
+    return out
 
 
 def read_comparison(path: str | Path) -> dict:

@@ -345,3 +345,95 @@ def test_rig_rows_of_a_knot_whose_error_reaches_100_percent():
     rows = peristaltic_column(ex, flow_with(0.1), curves, configurations=["[12]"])
     mean = [r for r in rows if r.quantity == "mean_flow"][0]
     assert 0 < mean.error < 0.15 * mean.predicted
+
+
+class _FakeSolver:
+    """A coupled solver that records how it was seeded and converges every point to a state
+    that encodes its dp (for `Curves._solve`'s resume)."""
+
+    seeded: list = []
+    solved: list = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def seed(self, points, flow=None, unsteady=()):
+        type(self).seeded.append(([(d, np.asarray(x).copy()) for d, x in points], sorted(unsteady)))
+        self._states = list(points)
+
+    def solve(self, dp):
+        type(self).solved.append(dp)
+        self._states = [*getattr(self, "_states", []), (dp, np.full(3, dp))][-4:]
+        import types
+
+        return types.SimpleNamespace(
+            Q=dp * 1e-12, converged=True, unsteady=False, Q_rms=math.nan, coupling_iterations=3, wall_time=1.0,
+            max_slope=0.1, max_strain=0.01, contact_fraction=0.0, message="converged",
+        )  # fmt: skip
+
+    def converged_states(self):
+        return [(d, np.asarray(x).copy()) for d, x in self._states]
+
+    def membrane_maps(self):
+        raise RuntimeError("no maps in the fake")
+
+
+def test_a_resumed_sweep_seeds_its_predictor_with_the_stored_states(monkeypatch, tmp_path):
+    """A sweep killed after its 5 and 10 kPa points and resumed from its file (the states written
+    and read back by the comparison file) seeds the new solver with those states, of the same
+    sign and below the first pressure left (an unsteady one marked so), before it solves 20 kPa;
+    the negative branch, with nothing stored, is not seeded. The new points carry their own
+    states for the next resume. Without stored states nothing is seeded (the old files)."""
+    import fsi_knot.analysis.compare as C
+    import fsi_knot.coupled.knot as K
+
+    monkeypatch.setattr(K, "coupled_solver", lambda scene, comm: _FakeSolver())
+    rung = Rung("lubrication", "fvk", "rigid", 0)
+    sc, rect = Scene.paper("conforming"), load_scene("paper_rectifier")
+    first = C.Curves(sc, rect, rung)
+    first.sweep("[AB]", 1.2e6, (5e3, 10e3))
+    first.points[1]["unsteady"] = True
+    assert [p["_state"][0] for p in first.points] == [5e3, 10e3]
+    write_comparison(tmp_path / "c.h5", {}, {}, points=first.points)
+    stored = read_comparison(tmp_path / "c.h5")["points"]
+    _FakeSolver.seeded.clear()
+    _FakeSolver.solved.clear()
+    again = C.Curves(sc, rect, rung, points=stored)
+    pts = again.sweep("[AB]", 1.2e6, (5e3, 10e3, 20e3, -5e3))
+    assert _FakeSolver.solved == [20e3, -5e3]
+    assert len(_FakeSolver.seeded) == 1
+    seeded, unsteady = _FakeSolver.seeded[0]
+    assert [d for d, _ in seeded] == [5e3, 10e3] and unsteady == [10e3]
+    np.testing.assert_array_equal(seeded[1][1], np.full(3, 10e3))
+    assert pts[2]["_state"][0] == 20e3
+    _FakeSolver.seeded.clear()
+    bare = [{k: v for k, v in p.items() if k != "_state"} for p in stored]
+    C.Curves(sc, rect, rung, points=bare).sweep("[AB]", 1.2e6, (5e3, 10e3, 20e3))
+    assert _FakeSolver.seeded == []
+
+
+def test_retry_failed_needs_resume_and_drops_the_failed_points(tmp_path, capsys):
+    """`--retry-failed` without `--resume`: one line, exit 2, before any work. With it, the
+    stored run's failed points are left out of what the resume starts from (so they are solved
+    again), the converged ones kept."""
+    import types
+
+    from fsi_knot.cli import main
+    from fsi_knot.cli.compare import _resume
+
+    out = tmp_path / "c.h5"
+    assert main(["compare-experiments", "--retry-failed", "--fidelity", "lubrication", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--retry-failed" in err[0] and not out.exists()
+    pts = [
+        {"knot": "[AB]", "dp": -2e4, "Q": -1e-7, "converged": True},
+        {"knot": "[AB]", "dp": -4e4, "Q": math.nan, "converged": False},
+    ]
+    write_comparison(out, {"constant": "E"}, {}, points=pts)
+    args = types.SimpleNamespace(target="rectifier_limit_minus", constant="E", retry_failed=False)
+    assert [p["dp"] for p in _resume(out, args)] == [-2e4, -4e4]
+    args.retry_failed = True
+    assert [p["dp"] for p in _resume(out, args)] == [-2e4]
