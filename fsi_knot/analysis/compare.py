@@ -26,6 +26,7 @@ import dataclasses
 import json
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -404,6 +405,12 @@ class Curves:
     on_point: Callable | None = None
     progress: Callable | None = None
     summary: dict | None = None
+    #: the unsteady point in flight when the run was killed (`read_comparison`'s "transient"):
+    #: its integration continues from that state (its steady attempt is not repeated)
+    transient: dict | None = None
+    #: ``on_transient(t)`` with ``{"point", "elapsed", "state"}`` at each of an unsteady point's
+    #: checkpoints (`UnsteadyOptions.checkpoint_every`), to store it
+    on_transient: Callable | None = None
 
     def _scene(self, knot: str, value: float) -> Scene:
         k = Knot.parse(knot)
@@ -441,11 +448,20 @@ class Curves:
                 if mine:
                     self._seed(s, knot, rung, value, mine[0])
                 for dp in mine:
+                    point = {"knot": knot, "rung": rung.name, "constant": self.constant, "value": value, "dp": dp}
+                    resumed = self._in_flight(point)
+                    carried = resumed["elapsed"] if resumed else 0.0
                     try:
-                        r = s.solve(float(dp))
+                        r = s.solve(
+                            float(dp), first_failed=resumed is not None, transient=self._transient(point, resumed)
+                        )
                     except (SolverError, InputError, FloatingPointError) as exc:  # one point lost, not the run
                         self._add(knot, rung, value, dp, None, message=f"{type(exc).__name__}: {exc}")
                         continue
+                    if resumed:
+                        self.transient = None
+                        r.wall_time += carried
+                        r.message += f" (resumed from a checkpoint: wall time includes {carried:.0f} s before it)"
                     volume, state = math.nan, None
                     if r.converged:
                         state = next((x for d, x in s.converged_states() if d == float(dp)), None)
@@ -454,6 +470,30 @@ class Curves:
                         except Exception as exc:  # the volume is a by-product: never lose the point for it
                             log.warning("%s at %g Pa: no membrane volume (%s)", knot, dp, exc)
                     self._add(knot, rung, value, dp, r, volume=volume, scene=sc, state=state)
+
+    def _in_flight(self, point: dict) -> dict | None:
+        """The stored in-flight state of ``point`` (`transient`), or None (none, or another
+        point's)."""
+        t = self.transient
+        if not t:
+            return None
+        p = t["point"]
+        same = (p["knot"], p["rung"], p["constant"]) == (point["knot"], point["rung"], point["constant"])
+        if not (same and _round(p["value"]) == _round(point["value"]) and _round(p["dp"]) == _round(point["dp"])):
+            return None
+        log.info("%s %+.4g Pa: the unsteady integration continues from its checkpoint", point["knot"], point["dp"])
+        return t
+
+    def _transient(self, point: dict, resumed: dict | None):
+        """`CoupledJunction.solve`'s ``transient = (save, resume)`` for ``point``."""
+        save = None
+        if self.on_transient is not None:
+            t0, carried = time.perf_counter(), resumed["elapsed"] if resumed else 0.0
+
+            def save(state):
+                self.on_transient({"point": point, "elapsed": carried + time.perf_counter() - t0, "state": state})
+
+        return save, (resumed["state"] if resumed else None)
 
     def _seed(self, solver, knot: str, rung: Rung, value: float, first: float) -> None:
         """Start ``solver``'s predictor from the stored converged points of this sweep (knot, rung,
@@ -1067,15 +1107,28 @@ def compare_experiments(
     calibrate_only: bool = False,
     rtol: float = 1e-3,
     max_evaluations: int = 10,
+    transient: dict | None = None,
+    on_transient: Callable | None = None,
 ) -> Comparison:
     """Predict, calibrate, predict again (module docstring). ``points``: points solved before (a
     resumed run), ``on_point(point)`` after each new one, ``on_stage(comparison)`` after each stage
     with what is known so far (to store it). ``calibrate_only``: only the target's knot, at the
-    stated and the fitted constant."""
+    stated and the fitted constant. ``transient``/``on_transient``: an unsteady point's
+    checkpoints (`Curves`)."""
     ex = shipped_experiments()
     e = target_entry(ex, target)
     stated = stated_constant(scene, constant)
-    curves = Curves(scene, rectifier, rung, constant, list(points or []), on_point, progress)
+    curves = Curves(
+        scene,
+        rectifier,
+        rung,
+        constant,
+        list(points or []),
+        on_point,
+        progress,
+        transient=transient,
+        on_transient=on_transient,
+    )
     knots = tuple(str(Knot.parse(k)) for k in knots)
     rect = str(Knot.parse(rectifier.knot)) if Knot.parse(rectifier.knot).letters else "[AB]"
     grids = default_grids(knots, rect)

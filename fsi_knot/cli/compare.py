@@ -100,9 +100,9 @@ def cmd_compare(args) -> int:
     scenes = [load_scene(s) for s in (scene_argument(args) or "paper_conforming", args.rectifier)]
     if not Knot.parse(scenes[1].knot).letters:
         raise InputError(f"--rectifier {scenes[1].name}: its knot {scenes[1].knot} is not a letter knot ([AB])")
-    points = []
+    points, transient = [], None
     if args.resume and out.exists():
-        points = _resume(out, args)
+        points, transient = _resume(out, args)
 
     from ..analysis.compare import choose_rung, compare_experiments, summary_lines
 
@@ -111,12 +111,21 @@ def cmd_compare(args) -> int:
         "compare-experiments on %s (%s)", rung.name, "auto" if "auto" in info.get("requested", {}).values() else "given"
     )
     bar = progress_bar(args, None, f"points on {rung.name}")
-    state = {"comparison": None, "force": args.force or args.resume}
+    # the unsteady point in flight rides along with every write until it is a point
+    state = {"comparison": None, "force": args.force or args.resume, "transient": transient}
 
     def store() -> None:  # the whole file again: every point solved so far is kept
         if state["comparison"] is not None:
-            _write(out, state["comparison"], args, force=state["force"])
+            _write(out, state["comparison"], args, force=state["force"], transient=state["transient"])
             state["force"] = True
+
+    def on_point(p) -> None:
+        state["transient"] = None
+        store()
+
+    def on_transient(t) -> None:
+        state["transient"] = t
+        store()
 
     def on_stage(c) -> None:
         state["comparison"] = c
@@ -132,10 +141,12 @@ def cmd_compare(args) -> int:
             constant=args.constant,
             knots=knots,
             points=points,
-            on_point=lambda p: store(),
+            on_point=on_point,
             on_stage=on_stage,
             progress=bar.update if bar is not None else None,
             calibrate_only=args.calibrate_only,
+            transient=transient,
+            on_transient=on_transient,
         )
     except SolverError as exc:
         raise SolverError(
@@ -158,7 +169,9 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def _resume(out, args) -> list:
+def _resume(out, args) -> tuple[list, dict | None]:
+    """The stored run's points (its failed ones left out with ``--retry-failed``) and its unsteady
+    point in flight (or None)."""
     from ..results.comparison import read_comparison
 
     d = read_comparison(out)
@@ -172,10 +185,10 @@ def _resume(out, args) -> list:
         failed = [p for p in points if not p.get("converged")]
         log.info("--retry-failed: %d failed point(s) of %s solved again", len(failed), out)
         points = [p for p in points if p.get("converged")]
-    return points
+    return points, d.get("transient")
 
 
-def _write(out, c, args, force: bool) -> None:
+def _write(out, c, args, force: bool, transient=None) -> None:
     from ..analysis.compare import column_names, rows_table
     from ..results.comparison import write_comparison
 
@@ -194,7 +207,7 @@ def _write(out, c, args, force: bool) -> None:
             tattrs[k]["value"] = c.stated
     done = "fitted" in c.rows or (c.calibration is not None and not c.calibration.converged)
     attrs = {**c.attrs(), "target": args.target, "status": "done" if done else "partial"}
-    write_comparison(out, attrs, tables, points=c.points, table_attrs=tattrs, force=force)
+    write_comparison(out, attrs, tables, points=c.points, table_attrs=tattrs, force=force, transient=transient)
 
 
 def _cell(v) -> str:

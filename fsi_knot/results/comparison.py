@@ -11,6 +11,9 @@ Layout (``docs/results.md``, "Comparison files")::
     /points/         one dataset per field of the solved points (format_version >= 2), one row
                      per point, in the order they were solved
     /curves/<name>/  datasets with a ``units`` attribute
+    /transient/      the integration state of an unsteady point in flight (attrs ``point``, JSON
+                     {knot, rung, constant, value, dp}, and ``elapsed`` [s]; one dataset per name
+                     of `unsteady.integrate_unsteady`'s state): ``--resume`` continues that point
     /states/<i>      the coupled state (membrane deflection dofs, then the compliant window's
                      wall profiles; m) of point i where it converged: a resumed run seeds its
                      solver's predictor with them (a point's ``"_state"`` key, not a field)
@@ -73,9 +76,12 @@ def write_comparison(
     force: bool = False,
     points: Sequence[Mapping[str, Any]] | None = None,
     table_attrs: Mapping[str, Mapping[str, Any]] | None = None,
+    transient: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write a comparison file (to a temporary name, then moved into place). Every table records
-    the rungs of its rows (``rungs``, ``mixed_rungs``), so that a table mixing rungs says so."""
+    the rungs of its rows (``rungs``, ``mixed_rungs``), so that a table mixing rungs says so.
+    ``transient``: ``{"point": {...}, "elapsed": s, "state": {name: array}}``, the unsteady point
+    in flight (`read_comparison` gives it back)."""
     with new_file(path, FORMAT, FORMAT_VERSION, attrs, force=force, what="comparison file") as f:
         t = f.create_group("tables")
         for name, rows in tables.items():
@@ -94,6 +100,12 @@ def write_comparison(
                 for i, x in states:
                     if x is not None:
                         write_dataset(g, str(i), np.asarray(x, dtype=float), "m")
+        if transient is not None:
+            g = f.create_group("transient")
+            g.attrs["point"] = json.dumps({k: _jsonable(v) for k, v in transient["point"].items()})
+            g.attrs["elapsed"] = float(transient["elapsed"])
+            for name, value in transient["state"].items():
+                g.create_dataset(name, data=np.asarray(value))
         c = f.create_group("curves")
         for name, data in (curves or {}).items():
             g = c.create_group(name)
@@ -152,8 +164,8 @@ def read_points(f: h5py.File) -> list[dict]:
 
 def read_comparison(path: str | Path) -> dict:
     """A comparison file: ``{"attrs", "tables": {name: [row dict]}, "table_attrs": {name: {...}},
-    "points": [point dict], "curves": {name: {dataset: array}}}`` (JSON attributes decoded);
-    `InputError` if it is not one."""
+    "points": [point dict], "curves": {name: {dataset: array}}, "transient": dict or None}`` (JSON
+    attributes decoded); `InputError` if it is not one."""
     p = Path(path)
     try:
         f = h5py.File(p, "r", locking=False)
@@ -176,7 +188,23 @@ def read_comparison(path: str | Path) -> dict:
             if isinstance(g, h5py.Group)
         }
         points = read_points(f)
-    return {"attrs": attrs, "tables": tables, "table_attrs": tattrs, "points": points, "curves": curves}
+        transient = _read_transient(f.get("transient"))
+    return {
+        "attrs": attrs,
+        "tables": tables,
+        "table_attrs": tattrs,
+        "points": points,
+        "curves": curves,
+        "transient": transient,
+    }
+
+
+def _read_transient(g) -> dict | None:
+    if not isinstance(g, h5py.Group) or "point" not in g.attrs:
+        return None
+    state = {}
+    g.visititems(lambda name, obj: state.__setitem__(name, np.asarray(obj[()])) if isinstance(obj, h5py.Dataset) else None)
+    return {"point": _decode(g.attrs["point"]), "elapsed": float(g.attrs.get("elapsed", 0.0)), "state": state}
 
 
 def _decode(v):

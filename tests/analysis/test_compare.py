@@ -353,6 +353,9 @@ class _FakeSolver:
 
     seeded: list = []
     solved: list = []
+    calls: list = []
+    kill_at = None
+    STATE = {"fluid/upper/w": np.arange(4.0), "run/t": np.array([1e-4, 2e-4]), "zetas/x": np.ones((2, 3))}
 
     def __enter__(self):
         return self
@@ -364,8 +367,12 @@ class _FakeSolver:
         type(self).seeded.append(([(d, np.asarray(x).copy()) for d, x in points], sorted(unsteady)))
         self._states = list(points)
 
-    def solve(self, dp):
+    def solve(self, dp, first_failed=False, transient=None):
         type(self).solved.append(dp)
+        type(self).calls.append((dp, first_failed, transient))
+        if type(self).kill_at == dp and transient[1] is None:  # killed in its integration, after a checkpoint
+            transient[0](type(self).STATE)
+            raise KeyboardInterrupt
         self._states = [*getattr(self, "_states", []), (dp, np.full(3, dp))][-4:]
         import types
 
@@ -434,6 +441,47 @@ def test_retry_failed_needs_resume_and_drops_the_failed_points(tmp_path, capsys)
     ]
     write_comparison(out, {"constant": "E"}, {}, points=pts)
     args = types.SimpleNamespace(target="rectifier_limit_minus", constant="E", retry_failed=False)
-    assert [p["dp"] for p in _resume(out, args)] == [-2e4, -4e4]
+    assert [p["dp"] for p in _resume(out, args)[0]] == [-2e4, -4e4]
     args.retry_failed = True
-    assert [p["dp"] for p in _resume(out, args)] == [-2e4]
+    assert [p["dp"] for p in _resume(out, args)[0]] == [-2e4]
+
+
+def test_a_killed_unsteady_point_continues_from_its_checkpoint(monkeypatch, tmp_path):
+    """An unsteady point killed in its integration after a checkpoint: the state handed to
+    `on_transient` goes through the comparison file (nested names, arrays intact) and the resumed
+    sweep gives it back to that point's solve, its steady attempt not repeated
+    (``first_failed``), its wall time counting the time before the kill; the other points are
+    solved as usual, and once the point is stored no state is left in flight."""
+    import time as _time
+
+    import fsi_knot.analysis.compare as C
+    import fsi_knot.coupled.knot as K
+
+    monkeypatch.setattr(K, "coupled_solver", lambda scene, comm: _FakeSolver())
+    rung = Rung("navier-stokes", "neo-hookean", "compliant", 0)
+    sc, rect = Scene.paper("conforming"), load_scene("paper_rectifier")
+    kept = []
+    _FakeSolver.calls.clear()
+    _FakeSolver.kill_at = 20e3
+    monkeypatch.setattr(_time, "perf_counter", lambda: 100.0)
+    first = C.Curves(sc, rect, rung, on_transient=kept.append)
+    with pytest.raises(KeyboardInterrupt):
+        first.sweep("[AB]", 1.2e6, (10e3, 20e3, -5e3))
+    assert len(kept) == 1 and kept[0]["point"]["dp"] == 20e3 and kept[0]["elapsed"] == 0.0
+    kept[0]["elapsed"] = 600.0
+    write_comparison(tmp_path / "c.h5", {}, {}, points=first.points, transient=kept[0])
+    d = read_comparison(tmp_path / "c.h5")
+    t = d["transient"]
+    assert t["point"] == {"knot": "[AB]", "rung": rung.name, "constant": "E", "value": 1.2e6, "dp": 20e3}
+    assert t["elapsed"] == 600.0 and set(t["state"]) == set(_FakeSolver.STATE)
+    for k, v in _FakeSolver.STATE.items():
+        np.testing.assert_array_equal(t["state"][k], v)
+    _FakeSolver.calls.clear()
+    again = C.Curves(sc, rect, rung, points=d["points"], transient=t, on_transient=kept.append)
+    pts = again.sweep("[AB]", 1.2e6, (10e3, 20e3, -5e3))
+    (dp1, ff1, tr1), (dp2, ff2, tr2) = _FakeSolver.calls
+    assert (dp1, ff1, dp2, ff2) == (20e3, True, -5e3, False)
+    assert tr1[1] is t["state"] and tr2[1] is None
+    assert pts[1]["wall_time"] == pytest.approx(601.0) and "resumed from a checkpoint" in pts[1]["message"]
+    assert again.transient is None
+    _FakeSolver.kill_at = None
