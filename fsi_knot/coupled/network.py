@@ -15,6 +15,7 @@ root of the chain's inlet pressure (`_solve_chain`), with the lower of the two p
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -24,6 +25,8 @@ from ..core.params import Device, Fluid
 from ..fluid.duct import duct_resistance
 from ..reduced.laws import tube_resistance
 from ..walls.segment import StraightSegment
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -110,11 +113,12 @@ class JunctionNetwork:
             try:
                 Q, ports = _solve_chain(self, dp, chain)
                 exact = True
-            except SolverError:
+            except SolverError as exc:
                 if not project:
                     raise
                 Q, ports = _project_chain(self, dp, chain)
                 exact = False
+                log.info("compliant chain projected onto the segments' tables (Q %.4g m^3/s): %s", Q, exc)
             (ui, uo), (li, lo) = ports
             return PortPressures(Q, ui, uo, li, lo, exact)
         Q = (dp - offset_upper - offset_lower) / (self.R_lumped + R_upper + R_lower)
