@@ -403,3 +403,45 @@ def test_dfg_2d2_inside_the_published_intervals():
     lo, hi = DFG2_INTERVALS["c_L_max"]
     if not lo <= got["c_L_max"] <= hi:
         pytest.xfail(f"c_L,max = {got['c_L_max']:.4f} outside [{lo}, {hi}] (docs/models/unsteady.md)")
+
+
+def test_a_shifted_jacobian_takes_the_same_steps():
+    """`UnsteadyChannel.shift_jacobian` (the mass term of the step's Jacobian shifted by σ = k a_0,
+    the residual unchanged): on the constriction at Re ~ 100, 6 steps of a start-up each iterated
+    with σ = 4 a_0 give the fluxes of the exact Jacobian's steps to 1e-8, the shift reset by each
+    `begin_step`; the shift enters the Jacobian: the staged flux response q·J⁻¹q of a step falls
+    with it (the mass stiffens the step), and a shifted chord contracts more slowly (more
+    iterations for the same tolerance: measured 344 against 57 over the 6 steps)."""
+    with gb.session():
+        tm = gb.constricted_channel(fall=0.3, size=0.08)
+    mesh, ft = dolfinx_mesh(tm)
+    args = (mesh, ft, gb.INLET, gb.OUTLET, [gb.WALL], 1.0, 1.0, NSOptions(backflow=1.0))
+    stokes = ChannelNavierStokes(*args)
+    dp = 100.0 / stokes.stokes(1.0).Q_out
+    stokes.stokes(dp)
+    out = {}
+    for k in (0.0, 4.0):
+        ch = UnsteadyChannel(*args, NSTimeOptions(step_rtol=1e-9, max_it=150))
+        ch.w.x.array[:] = stokes.w.x.array
+        ch.start(dp=dp)
+        Q, S, its = [], [], 0
+        for _ in range(6):
+            ch.begin_step(0.02)
+            assert ch.jacobian_shift == 0.0
+            if k:
+                ch.shift_jacobian(k)
+                assert ch.jacobian_shift == pytest.approx(k * float(ch._a[0].value))
+            saved = ch.state()
+            S.append(ch.stage_step(dp)[1])
+            ch.restore(saved)
+            f = ch.solve_step(dp)
+            assert f.converged, (k, f.newton_iterations, f.residual)
+            its += f.newton_iterations
+            Q.append(f.Q_out)
+            ch.end_step()
+        out[k] = (np.array(Q), np.array(S), its)
+        ch.destroy()
+    stokes.destroy()
+    np.testing.assert_allclose(out[4.0][0], out[0.0][0], rtol=1e-8)
+    assert np.all(out[4.0][1] < 0.9 * out[0.0][1]) and np.all(out[4.0][1] > 0)
+    assert out[4.0][2] > out[0.0][2]
