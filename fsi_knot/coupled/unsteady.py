@@ -485,20 +485,9 @@ class UnsteadyFluid:
         uc.restore(saved)
         uc.renew_jacobian()
         Q0, S = uc.stage_step(drop0)
-        for factor in self.SHIFTS:  # the fresh Jacobian folds too: shift its mass term
-            if S > 0 and math.isfinite(S):
-                break
-            log.info("unsteady %s channel: staged dQ/d(drop) = %.3g with a fresh Jacobian; its mass shifted by %g a0",
-                     side, S, factor)  # fmt: skip
-            uc.restore(saved)
-            uc.shift_jacobian(factor)
-            Q0, S = uc.stage_step(drop0)
         if not (S > 0 and math.isfinite(S)):
             raise FluidSolverError(f"the {side} channel's flow does not grow with its drop (dQ/d(drop) = {S:.3g})")
         return Q0, S
-
-    #: the mass shifts (times a_0) a folding channel step is staged with in turn (`_stage`); () off
-    SHIFTS = (1.0, 4.0)
 
     def consistent(self, net: PortPressures, flows: dict, tol: float) -> bool:
         return net.exact and all(

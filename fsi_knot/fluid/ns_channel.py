@@ -307,9 +307,7 @@ class NSChannel:
             self.factors = "kept" if self.num_dofs > DIRECT_LIMIT else "fresh"
         self._release = self.factors == "released"
         refactor_after = self.opt.refactor_after if self.factors == "kept" else 0
-        self._newton = _Newton(
-            F, self.w, self.bcs, J=self._jacobian_form(F), prefix="ns_", refactor_after=refactor_after
-        )
+        self._newton = _Newton(F, self.w, self.bcs, prefix="ns_", refactor_after=refactor_after)
         u, _ = ufl.split(self.w)
         compile_ = dolfinx.fem.form
         self._scalars = {
@@ -362,11 +360,6 @@ class NSChannel:
         terms must vanish (and add nothing to the Jacobian) until the subclass switches them on,
         since the developed inlet's profile is a Stokes solve of the residual as built."""
         return None, None
-
-    def _jacobian_form(self, F):
-        """The Newton system's Jacobian form: None, the exact ``dF/dw`` (a subclass may add terms
-        that change the iteration but not its solution, which is F's)."""
-        return None
 
     def residual_functional(self, test):
         """The residual ``F(w; test)`` as a number-valued UFL form, ``test`` a Function of `W`

@@ -199,10 +199,10 @@ class UnsteadyChannel(NSChannel):
         self.factorizations_per_step = []
         self.jacobians = 0  # full Newton iterations (a Jacobian assembled; factorised, or GMRES: renewal)
         self.chord_iterations = 0  # iterations with the Jacobian of an earlier one
-        self._jacobian_key = None  # `_operator_key` of the Jacobian factorised last
+        self._jacobian_key = None  # (a_0, upstream port) of the Jacobian factorised last
         self._dFdp = None  # dF/dΔp (constant: F is affine in Δp), for the chord's staged steps
         self._sv_key = None  # the factorisation `_affine[2]` = J^-1 dF/dΔp was computed with
-        self._factor_key = None  # `_operator_key` of the factors held (renewal "krylov")
+        self._factor_key = None  # (a_0, upstream port) of the factors held (renewal "krylov")
         self.start()
 
     _flow_scalars = ("Q_in", "Q_out")
@@ -214,41 +214,12 @@ class UnsteadyChannel(NSChannel):
         """The BDF inertia and the ALE convective velocity ``u - w_mesh`` (all zero at first)."""
         mesh = self.mesh
         self._a = tuple(dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0)) for _ in range(3))
-        self._shift = dolfinx.fem.Constant(mesh, PETSc.ScalarType(0.0))  # `shift_jacobian` (1/s)
         self._w_hist = (dolfinx.fem.Function(self.W), dolfinx.fem.Function(self.W))  # w^n, w^{n-1}
         self.mesh_velocity = dolfinx.fem.Function(vector_space(mesh, "Lagrange", 1))
         hist = tuple(ufl.split(h)[0] for h in self._w_hist)
         self._w_ext = dolfinx.fem.Function(self.W)  # the extrapolated state ("extrapolated" convection)
         carrier = ufl.split(self._w_ext)[0] if self.topt.convection == "extrapolated" else u
         return carrier - self.mesh_velocity, forms.bdf_inertia(u, hist, self._a, v, self.density)
-
-    def _jacobian_form(self, F):
-        """``dF/dw + σ ρ ∫ δu·v``: the step's Jacobian with a mass shift ``σ`` (`shift_jacobian`;
-        0, the exact Jacobian, unless a step's flux response folds). F is unchanged, so the
-        iteration converges to the same step, linearly where the shift acts."""
-        trial = ufl.TrialFunction(self.W)
-        du, v = ufl.split(trial)[0], ufl.split(self._test)[0]
-        return ufl.derivative(F, self.w, trial) + self._shift * self.density * ufl.inner(du, v) * ufl.dx
-
-    def shift_jacobian(self, factor: float) -> None:
-        """Iterate the step in progress with the Jacobian of a step ``1 + factor`` times shorter in
-        its mass term, ``σ = factor a_0`` (pseudo-transient continuation inside the step; reset by
-        `begin_step`), renewed at the next iteration. The implicit step's Jacobian loses its
-        flux response where the throat's convective part outweighs the mass term (its symmetric
-        part indefinite: docs/models/unsteady.md, "Where it fails"); the shifted one keeps it, and
-        since the residual is the step's own the converged step is the same."""
-        self._shift.value = float(factor) * float(self._a[0].value)
-        self.renew_jacobian()
-
-    @property
-    def jacobian_shift(self) -> float:
-        """``σ`` (1/s) of the iteration in progress (0: the exact Jacobian)."""
-        return float(self._shift.value)
-
-    def _operator_key(self) -> tuple:
-        """What a held Jacobian or its factors belong to: the BDF coefficient, the flow's
-        direction (its ports) and the shift."""
-        return float(self._a[0].value), self._upstream, float(self._shift.value)
 
     # ---- the history ------------------------------------------------------------------------------
     def start(self, t: float = 0.0, dp: float | None = None) -> None:
@@ -304,7 +275,6 @@ class UnsteadyChannel(NSChannel):
             raise ValueError(f"dt = {dt!r} s: must be > 0")
         prev = self._dt_prev if self.topt.order == 2 else None
         self._set_coefficients(*forms.bdf_coefficients(dt, prev))
-        self._shift.value = 0.0
         self._dt, self._r_start, self._renewed_at_floor = dt, None, False
         Q = self._scalars_now(("Q_out",))["Q_out"]  # the state is w^n: its flow sets the step's ports
         self._flow_side = (1 if Q > 0 else -1) if Q != 0.0 else None
@@ -383,7 +353,7 @@ class UnsteadyChannel(NSChannel):
     def _chord(self) -> bool:
         """Whether the next iteration may reuse the last Jacobian (chord mode, factors of the
         current BDF coefficients and flow direction held)."""
-        key = self._operator_key()
+        key = (float(self._a[0].value), self._upstream)
         return self.topt.jacobian == "chord" and self._jacobian_key == key
 
     def _full_step(self) -> None:
@@ -396,14 +366,14 @@ class UnsteadyChannel(NSChannel):
     def _before_full(self) -> None:
         """Renewal "krylov": factors of other BDF coefficients or another flow direction are
         renewed at this full iteration (GMRES with them would start from a different operator)."""
-        key = self._operator_key()
+        key = (float(self._a[0].value), self._upstream)
         if self._newton.refactor_after > 0 and self._factor_key != key:
             self._newton.renew_factors()
         self._factorizations_before = self._newton.factorizations
 
     def _after_full(self) -> bool:
         """The bookkeeping of a full iteration: its key; returns whether it factorised."""
-        key = self._operator_key()
+        key = (float(self._a[0].value), self._upstream)
         self.jacobians += 1
         self._jacobian_key = key if not self._release else None
         factored = self._newton.factorizations != self._factorizations_before

@@ -482,35 +482,27 @@ class _StubChannel:
     def renew_jacobian(self):
         self.calls.append(("renew",))
 
-    def shift_jacobian(self, factor):
-        self.calls.append(("shift", factor))
 
-
-@pytest.mark.parametrize("positive_at", [1, 2, 3, None])
-def test_a_staged_law_whose_flow_falls_with_the_drop_is_staged_again_with_a_fresh_jacobian(positive_at):
-    """S = dQ/d(drop) <= 0 (a chord Jacobian of another geometry can give it, and so can a fresh
-    one where the throat's convection outweighs the step's mass; the network then picked drops
-    of megapascals): the channel is put back and staged again with a fresh Jacobian, then with
-    its mass term shifted by `SHIFTS` in turn; the first positive S is taken, none fails the
-    evaluation. A positive S at once is taken as it is."""
+@pytest.mark.parametrize("second", [(2.0, 3e-12), (2.0, -1e-12)])
+def test_a_staged_law_whose_flow_falls_with_the_drop_is_staged_again_with_a_fresh_jacobian(second):
+    """S = dQ/d(drop) <= 0 (no time step of a viscous channel has it; a chord Jacobian of another
+    geometry can give it, and the network then picked drops of megapascals): the channel is put
+    back and staged again with a fresh Jacobian; a second non-positive S fails the evaluation.
+    A positive S is taken as it is."""
     from fsi_knot.core.errors import FluidSolverError
 
     ok = _StubChannel((1.0, 2e-12))
-    fake = types.SimpleNamespace(channels={"lower": ok}, SHIFTS=(1.0, 4.0))
+    fake = types.SimpleNamespace(channels={"lower": ok})
     assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == (1.0, 2e-12)
     assert ok.calls == [("stage", 5e3)]
-    laws = [(1.0, -4e-12)] + [(2.0 + k, 3e-12 if k + 1 == positive_at else -1e-12) for k in range(3)]
-    ch = _StubChannel(*laws)
-    fake = types.SimpleNamespace(channels={"lower": ch}, SHIFTS=(1.0, 4.0))
-    if positive_at is not None:
-        assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == laws[positive_at]
+    ch = _StubChannel((1.0, -4e-12), second)
+    fake = types.SimpleNamespace(channels={"lower": ch})
+    if second[1] > 0:
+        assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == second
     else:
         with pytest.raises(FluidSolverError, match="does not grow"):
             us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved")
-    calls = [("stage", 5e3), ("restore", "saved"), ("renew",), ("stage", 5e3)]
-    for factor in (1.0, 4.0)[: (positive_at or 3) - 1]:
-        calls += [("restore", "saved"), ("shift", factor), ("stage", 5e3)]
-    assert ch.calls == calls
+    assert ch.calls == [("stage", 5e3), ("restore", "saved"), ("renew",), ("stage", 5e3)]
 
 
 def test_the_step_after_a_retry():
