@@ -485,9 +485,23 @@ class UnsteadyFluid:
         uc.restore(saved)
         uc.renew_jacobian()
         Q0, S = uc.stage_step(drop0)
-        if not (S > 0 and math.isfinite(S)):
-            raise FluidSolverError(f"the {side} channel's flow does not grow with its drop (dQ/d(drop) = {S:.3g})")
-        return Q0, S
+        if S > 0 and math.isfinite(S):
+            return Q0, S
+        # a channel closed at this iterate (the membrane at the contact gap across its width): its
+        # flux hardly responds to its drop, and the sign of that vanishing response is not the
+        # channel's; staged with |S|, the network's chain (projected) gives it a bounded drop
+        open_ = 1.0 / self.steady._R0[side]  # the undeformed channel's Stokes conductance
+        if math.isfinite(S) and abs(S) <= self.CLOSED * open_:
+            log.info("unsteady %s channel: staged dQ/d(drop) = %.3g, %.2g of the open channel's: closed, staged "
+                     "with |S|", side, S, abs(S) / open_)  # fmt: skip
+            return Q0, max(abs(S), 1e-12 * open_)
+        raise FluidSolverError(f"the {side} channel's flow does not grow with its drop (dQ/d(drop) = {S:.3g})")
+
+    #: a staged |dQ/d(drop)| at most this fraction of the undeformed channel's conductance is a
+    #: closed channel (`_stage`): at the contact gap (2 % of the depth, `Numerics.eps_gap`) across
+    #: the window the conductance is about 1e-5 of the open one (measured: |S| 5e-16 against
+    #: 1e-11 on the conforming 36 kPa point's retried steps)
+    CLOSED = 1e-3
 
     def consistent(self, net: PortPressures, flows: dict, tol: float) -> bool:
         return net.exact and all(

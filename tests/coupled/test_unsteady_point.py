@@ -488,21 +488,40 @@ def test_a_staged_law_whose_flow_falls_with_the_drop_is_staged_again_with_a_fres
     """S = dQ/d(drop) <= 0 (no time step of a viscous channel has it; a chord Jacobian of another
     geometry can give it, and the network then picked drops of megapascals): the channel is put
     back and staged again with a fresh Jacobian; a second non-positive S fails the evaluation.
-    A positive S is taken as it is."""
+    A positive S is taken as it is. (The open channel's conductance here is 1e-11: these |S| are
+    not a closed channel's, next test.)"""
     from fsi_knot.core.errors import FluidSolverError
 
     ok = _StubChannel((1.0, 2e-12))
-    fake = types.SimpleNamespace(channels={"lower": ok})
+    fake = types.SimpleNamespace(channels={"lower": ok}, steady=types.SimpleNamespace(_R0={"lower": 1e11}), CLOSED=1e-3)
     assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == (1.0, 2e-12)
     assert ok.calls == [("stage", 5e3)]
     ch = _StubChannel((1.0, -4e-12), second)
-    fake = types.SimpleNamespace(channels={"lower": ch})
+    fake = types.SimpleNamespace(channels={"lower": ch}, steady=types.SimpleNamespace(_R0={"lower": 1e11}), CLOSED=1e-3)
     if second[1] > 0:
         assert us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved") == second
     else:
         with pytest.raises(FluidSolverError, match="does not grow"):
             us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved")
     assert ch.calls == [("stage", 5e3), ("restore", "saved"), ("renew",), ("stage", 5e3)]
+
+
+@pytest.mark.parametrize("S", [-5e-16, 0.0, 3e-16])
+def test_a_closed_channel_is_staged_with_the_size_of_its_response(S):
+    """A channel whose flux does not respond to its drop even with a fresh Jacobian, by at most
+    `CLOSED` of its open conductance (the membrane at the contact gap across the window: measured
+    |S| ~ 5e-16 of either sign against an open 1e-11 on the conforming 36 kPa point), is closed:
+    it is staged with |S| (a positive floor for 0), not failed. A response of that sign but the
+    size of an open channel's still fails (the test above)."""
+    ch = _StubChannel((1.0, -1e-15), (2.0, S))
+    fake = types.SimpleNamespace(channels={"lower": ch}, steady=types.SimpleNamespace(_R0={"lower": 1e11}), CLOSED=1e-3)
+    Q0, S_used = us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved")
+    assert Q0 == 2.0 and S_used > 0
+    assert S_used == (abs(S) if S else pytest.approx(1e-23))
+    ch = _StubChannel((1.0, -1e-15), (2.0, -1e-13))
+    fake.channels = {"lower": ch}
+    with pytest.raises(us.FluidSolverError, match="does not grow"):
+        us.UnsteadyFluid._stage(fake, "lower", 5e3, "saved")
 
 
 def test_the_step_after_a_retry():
