@@ -28,6 +28,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", help="HDF5 file (default: results/<study name>.h5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted study in the same file")
     p.add_argument("--force", action="store_true", help="overwrite an existing results file")
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="with --resume: solve each run's failed points at its end again (kept as failed otherwise)",
+    )
     p.add_argument("--json", action="store_true", help="one JSON summary on stdout")
     p.set_defaults(func=cmd_study)
 
@@ -37,6 +42,8 @@ def cmd_study(args) -> int:
     from ..study.runner import run_study
     from ..study.spec import load_study
 
+    if args.retry_failed and not args.resume:
+        raise InputError("--retry-failed: only with --resume (it solves a stored run's failed points again)")
     study = load_study(args.study)  # fails before any work on a bad file
     out = Path(args.output or f"results/{study.name}.h5")
     from ..fem.compat import MPI
@@ -52,7 +59,13 @@ def cmd_study(args) -> int:
     if err:
         raise InputError(err)
     summary = run_study(
-        study, out, resume=args.resume, force=args.force, comm=comm, progress=not (args.no_progress or args.json)
+        study,
+        out,
+        resume=args.resume,
+        force=args.force,
+        comm=comm,
+        progress=not (args.no_progress or args.json),
+        retry_failed=args.retry_failed,
     )
     if comm.rank != 0:
         return 0

@@ -523,6 +523,42 @@ class RunWriter:
             g.attrs["n_done"] = n + 1  # last: a point counts only once everything is written
         return n
 
+    def retract_failed(self) -> int:
+        """Take the run's trailing failed points back out (``--resume --retry-failed``: a resume
+        then solves them again), returns how many: ``n_done`` first (a crash after it leaves the
+        run as if they had never been stored), then their columns, fields, history, failure and
+        note entries; a done run is running again. A failed point followed by a stored one stays
+        (the points are a sweep in order; solving it again would drop the later ones). The
+        checkpoint stays: its states are converged points', the predictor's seeds."""
+        with self._open() as f:
+            g = f[self.run]
+            n = int(g.attrs.get("n_done", 0))
+            conv = np.asarray(g["converged"][:n]) if "converged" in g else np.ones(n)
+            k = n
+            while k > 0 and not conv[k - 1]:
+                k -= 1
+            if k == n:
+                return 0
+            g.attrs["n_done"] = k
+            for c in S.POINT_COLUMNS:
+                if c.name in g:
+                    g[c.name].resize((k,))
+            if "fields" in g:
+                for name, _, _ in S.FIELD_COLUMNS:
+                    if name in g["fields"] and g["fields"][name].shape[0] > k:
+                        g["fields"][name].resize((k, g["fields"][name].shape[1]))
+            hist = g.get("history")
+            for i in range(k, n):
+                if isinstance(hist, h5py.Group) and f"p{i:04d}" in hist:
+                    del hist[f"p{i:04d}"]
+            for key in ("failures", "notes"):
+                d = json_attr(g, key, {})
+                if any(str(i) in d for i in range(k, n)):
+                    g.attrs[key] = json.dumps({j: m for j, m in d.items() if not k <= int(j) < n})
+            if g.attrs.get("status") == "done":
+                g.attrs["status"] = "running"
+            return n - k
+
     def finish(self, **attrs) -> None:
         """Mark the run done (and set ``attrs``)."""
         with self._open() as f:

@@ -312,14 +312,18 @@ def check_resume(study: Study, out: Path) -> None:
                     )
 
 
-def prepare_output(study: Study, out: Path, resume: bool, force: bool) -> None:
+def prepare_output(study: Study, out: Path, resume: bool, force: bool, retry_failed: bool = False) -> None:
     """Check ``out`` and create it (fresh study) or check it and merge left-over parts (resume).
 
     Refuses, without touching the file, an existing file without ``resume``/``force``, both
-    flags, and ``resume`` on anything that is not an fsi-knot results file.
+    flags, ``retry_failed`` without ``resume``, and ``resume`` on anything that is not an
+    fsi-knot results file. ``retry_failed``: each run's trailing failed points are taken out
+    (`RunWriter.retract_failed`), so that the resume solves them again.
     """
     if resume and force:
         raise InputError("--resume and --force exclude each other")
+    if retry_failed and not resume:
+        raise InputError("--retry-failed: only with --resume (it solves a stored run's failed points again)")
     check_output_path(out, exists_ok=True, what="results file")
     if out.exists() and not (resume or force):
         raise InputError(f"{out} exists: use --resume to continue it or --force to overwrite it")
@@ -330,14 +334,28 @@ def prepare_output(study: Study, out: Path, resume: bool, force: bool) -> None:
         open_store(out, append=True).close()  # refuses a file that is not ours, untouched
         check_resume(study, out)  # a resume continues the same study, run by run (untouched if not)
         scheduler.merge_parts(out)
+        if retry_failed:
+            for s in study.runs:
+                if s.path in run_status(out):
+                    n = RunWriter(out, s.path).retract_failed()
+                    if n:
+                        log.info("%s: %d failed point(s) at its end to be solved again", s.path, n)
 
 
 def run_study(
-    study: Study, out: str | Path, *, resume: bool = False, force: bool = False, comm=None, progress: bool = True
+    study: Study,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    comm=None,
+    progress: bool = True,
+    retry_failed: bool = False,
 ) -> dict:
     """Run every run of ``study`` into ``out``. Collective over ``comm`` (default COMM_WORLD).
 
-    Returns a summary {run path: points computed now}. An existing file needs ``resume`` or ``force``.
+    Returns a summary {run path: points computed now}. An existing file needs ``resume`` or
+    ``force``; ``retry_failed`` (with ``resume``) solves each run's trailing failed points again.
     """
     comm = comm or MPI.COMM_WORLD
     out = Path(out)
@@ -349,7 +367,7 @@ def run_study(
             for s in study.runs:
                 if s.fidelity != "reduced":
                     check_walls_open(s.scene, f"run {s.path}: ", s.dp)
-            prepare_output(study, out, resume, force)
+            prepare_output(study, out, resume, force, retry_failed)
         except (InputError, OSError) as exc:
             err = str(exc)
     err = comm.bcast(err, root=0)

@@ -335,3 +335,36 @@ def test_progress_shows_the_coupling_iterations_of_the_point_in_flight(tmp_path,
     err = capsys.readouterr().err
     assert "lubrication L0 dp=40 kPa: iteration 1, residual" in err
     assert "lubrication L0 dp=40 kPa ok" in err  # and the point's outcome once done
+
+
+@pytest.mark.fem
+def test_retry_failed_solves_a_runs_failed_points_at_its_end_again(three_points, tmp_path, capsys):
+    """`--resume --retry-failed`: the lubrication run's last two points marked failed in the stored
+    file (converged 0, a failure entry, a wrong Q) are taken out and solved again: the run is done
+    with 3 points, their Q the original ones, no failure left, one history group each. A failed
+    point followed by a converged one stays (the sweep is in order). `--retry-failed` without
+    `--resume`: one line, exit 2. A plain `--resume` leaves the failed points as they are."""
+    from fsi_knot.cli import main
+    from fsi_knot.results.writer import RunWriter
+
+    p, out = copy_of(three_points, tmp_path)
+    run = "runs/paper_rectangular/k12/lubrication_L0"
+    with h5py.File(out, "r+") as f:
+        g = f[run]
+        Q = g["Q"][:].copy()
+        g["converged"][1:] = 0
+        g["Q"][1:] = -1.0
+        g.attrs["failures"] = json.dumps({"1": "broken by the test", "2": "broken by the test"})
+    assert main(["study", str(p), "-o", str(out), "--retry-failed", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--retry-failed" in err[0]
+    assert run_study(load_study(p), out, resume=True, progress=False) == {}  # kept as they are
+    assert run_study(load_study(p), out, resume=True, retry_failed=True, progress=False) == {run: 2}
+    with h5py.File(out, "r") as f:
+        g = f[run]
+        assert g.attrs["n_done"] == 3 and g.attrs["status"] == "done" and list(g["converged"][:]) == [1, 1, 1]
+        np.testing.assert_allclose(g["Q"][:], Q, rtol=1e-6)
+        assert json.loads(g.attrs.get("failures", "{}")) == {} and len(g["history"]) == 3
+    with h5py.File(out, "r+") as f:
+        f[run]["converged"][1] = 0
+    assert RunWriter(out, run).retract_failed() == 0  # not at the end: stays
