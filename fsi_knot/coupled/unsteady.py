@@ -476,7 +476,8 @@ class UnsteadyFluid:
         the convective part's, sym(∇u) from the linearised (δu·∇)u, is not, and with a throat's
         shear rate near 3/(2 dt) S can pass through 0 (measured on the conforming 32 kPa point at
         3.25 ms: S ≈ −1e-15 at dt = 5e-5 s, and the same step converged at 2.5e-5 s;
-        docs/models/unsteady.md, "Where it fails")."""
+        docs/models/unsteady.md, "Where it fails"). A non-positive S of at most `CLOSED` of the
+        open channel's conductance is a channel closed at this iterate, staged with |S|."""
         uc = self.channels[side]
         Q0, S = uc.stage_step(drop0)
         if S > 0 and math.isfinite(S):
