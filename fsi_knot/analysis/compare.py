@@ -475,11 +475,7 @@ class Curves:
         """The stored in-flight state of ``point`` (`transient`), or None (none, or another
         point's)."""
         t = self.transient
-        if not t:
-            return None
-        p = t["point"]
-        same = (p["knot"], p["rung"], p["constant"]) == (point["knot"], point["rung"], point["constant"])
-        if not (same and _round(p["value"]) == _round(point["value"]) and _round(p["dp"]) == _round(point["dp"])):
+        if not t or self._key(t["point"]) != self._key(point):
             return None
         log.info("%s %+.4g Pa: the unsteady integration continues from its checkpoint", point["knot"], point["dp"])
         return t
@@ -502,13 +498,13 @@ class Curves:
         membrane (and an unsteady one starts from the nearest steady state, not from rest). The
         points' coupled states are those their own solver converged to (``"_state"``); without
         any, nothing is seeded."""
+        sweep = (knot, rung.name, self.constant, _round(value))
         same = [
             p
             for p in self.points
             if p.get("_state") is not None
             and p.get("converged")
-            and (p["knot"], p["rung"], p["constant"]) == (knot, rung.name, self.constant)
-            and _round(p["value"]) == _round(value)
+            and self._key(p)[:4] == sweep
             and np.sign(p["dp"]) == np.sign(first)
             and abs(p["dp"]) < abs(first)
         ]

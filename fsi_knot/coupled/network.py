@@ -288,23 +288,26 @@ def _project_chain(net: JunctionNetwork, dp: float, channels: list) -> tuple[flo
 
     p0 = max(0.0, -dp)
 
-    def end(seg, Q: float, p_out: float) -> tuple[float, float]:
+    def clip(p: float, t) -> float:
+        return min(max(p, t.lo), t.hi)
+
+    def end(seg, Q: float, p_out: float) -> float:
+        """The inlet-end pressure of ``seg`` carrying Q, its outlet end clipped to the table."""
         t = seg.table
-        pc = min(max(p_out, t.lo), t.hi)
+        pc = clip(p_out, t)
         try:
-            return pc, pc + seg.drop(Q, pc)
+            return pc + seg.drop(Q, pc)
         except InputError:  # the inlet pressure Q needs is beyond the table
-            return pc, t.hi if Q > 0 else t.lo
+            return t.hi if Q > 0 else t.lo
 
     def walk(Q: float):
         p, out = p0, []
         for side, R, c in reversed(channels):
             seg = net.straight(side)
-            t = seg.table
-            _, p = end(seg, Q, p + Q * net.R_tube)
+            p = end(seg, Q, p + Q * net.R_tube)
             p_out = p
-            p_in = min(max(p + Q * R + c, t.lo), t.hi)
-            _, p = end(seg, Q, p + Q * R + c)
+            p_in = clip(p + Q * R + c, seg.table)
+            p = end(seg, Q, p + Q * R + c)
             p += Q * net.R_tube
             out.append((p_in, p_out))
         return p, out[::-1]

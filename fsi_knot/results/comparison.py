@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from ..core.errors import InputError
-from .writer import new_file, write_dataset
+from .writer import _leaves, new_file, write_dataset
 
 FORMAT = "fsi-knot-comparison"
 FORMAT_VERSION = 2
@@ -202,8 +202,7 @@ def read_comparison(path: str | Path) -> dict:
 def _read_transient(g) -> dict | None:
     if not isinstance(g, h5py.Group) or "point" not in g.attrs:
         return None
-    state = {}
-    g.visititems(lambda name, obj: state.__setitem__(name, np.asarray(obj[()])) if isinstance(obj, h5py.Dataset) else None)
+    state = {k: np.asarray(g[k][()]) for k in _leaves(g)}
     return {"point": _decode(g.attrs["point"]), "elapsed": float(g.attrs.get("elapsed", 0.0)), "state": state}
 
 

@@ -335,8 +335,9 @@ def prepare_output(study: Study, out: Path, resume: bool, force: bool, retry_fai
         check_resume(study, out)  # a resume continues the same study, run by run (untouched if not)
         scheduler.merge_parts(out)
         if retry_failed:
+            stored = run_status(out)
             for s in study.runs:
-                if s.path in run_status(out):
+                if s.path in stored:
                     n = RunWriter(out, s.path).retract_failed()
                     if n:
                         log.info("%s: %d failed point(s) at its end to be solved again", s.path, n)
