@@ -382,6 +382,9 @@ class Numerics(Validated):
     ns_retry: str = choice(
         "unsteady", ("unsteady", "substeps"), "navier-stokes: a failed first attempt continues in time or in dp"
     )
+    unsteady_budget: float = quantity(
+        0.0, U.TIME, ge=0.0, le=1e6, doc="unsteady rung: wall time of a point's integration (0: no limit)"
+    )
     omega: float = quantity(0.5, U.DIMENSIONLESS, gt=0.0, le=1.5, doc="(initial) relaxation")
     reuse: int = integer(8, ge=0, le=100, doc="IQN-ILS: previous points whose history is kept")
     stokes_solver: str = choice("auto", STOKES_SOLVERS, "Stokes linear solver (auto: LU below 150k dofs)")

@@ -195,6 +195,12 @@ class UnsteadyOptions:
     # loses at most this much to a kill, and resumes where it was (`integrate_unsteady`'s
     # ``resume``). One hand-over writes about 3 MB (the last window's deflections) in under 1 s
     checkpoint_every: float = 300.0
+    # the wall time (s) one integration may take (0: no limit; `Numerics.unsteady_budget`, which
+    # `solve_unsteady` takes it from): past it the point stops after its step, not converged, its
+    # Q the time mean so far after the ramp (`_mean_so_far`), status "budget". A resumed
+    # integration counts from its resume. Issue 36's budget for a level-0 point is 20 min; the
+    # conforming 32 kPa point of the combined rung at level 0 needs about six times that
+    wall_budget: float = 0.0
 
     def __post_init__(self):
         if self.ramp < 0:
@@ -226,6 +232,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
         if self.hold < 3:
             raise InputError(f"unsteady hold = {self.hold!r}: at least 3 steps")
+        if not self.wall_budget >= 0:
+            raise InputError(f"unsteady wall_budget = {self.wall_budget!r} s: must be >= 0")
         if not self.checkpoint_every >= 0:
             raise InputError(f"unsteady checkpoint_every = {self.checkpoint_every!r} s: must be >= 0")
         if not 2 <= self.batches <= 20:
@@ -618,7 +626,7 @@ class UnsteadyRun:
     zeta_center: list = dataclasses.field(default_factory=list)
     coupling_iterations: list = dataclasses.field(default_factory=list)
     jacobians: list = dataclasses.field(default_factory=list)  # both channels' full Newton iterations
-    status: str = ""  # "settled", "steady", "relaxed", "quiet", "stationary", "t_max", "failed"
+    status: str = ""  # "settled", "steady", "relaxed", "quiet", "stationary", "t_max", "budget", "failed"
     start_dp: float = 0.0  # the applied pressure of the state it started from (Pa; 0: rest)
 
 
@@ -628,8 +636,11 @@ def solve_unsteady(
     """The unsteady coupled point of ``junction`` (a `CoupledJunction` of the Navier-Stokes rung)
     at the applied pressure ``dp`` (Pa): a `PointResult` (module docstring). ``steady``: the
     failed steady attempt's result (its message is kept); ``progress(step, t, Q)`` after every
-    step; ``save``/``resume``: the integration's checkpoints (`integrate_unsteady`). Never raises
-    for a failed point."""
+    step; ``save``/``resume``: the integration's checkpoints (`integrate_unsteady`). ``options``
+    default: `UnsteadyOptions` with the scene's ``numerics.unsteady_budget``. Never raises for a
+    failed point."""
+    if options is None:
+        options = UnsteadyOptions(wall_budget=junction.scene.numerics.unsteady_budget)
     return integrate_unsteady(junction, dp, steady, options, progress, save=save, resume=resume)[0]
 
 
@@ -824,6 +835,9 @@ def integrate_unsteady(
             status = _stop(run, opt)
             if status:
                 break
+            if opt.wall_budget and time.perf_counter() - t_wall >= opt.wall_budget:
+                status = "budget"
+                break
             if t >= last_probe + wait and approaching(run.t, run.Q, t - opt.ramp, opt):
                 last_probe = t
                 steady_point = _probe_steady(junction, ufluid, steady_fluid, dp, fp.x, callback)
@@ -862,8 +876,16 @@ def integrate_unsteady(
             f"steady: the transient approached a steady state in {1e3 * t_end:.3g} ms and the steady rung "
             f"converged from its state ({steady_point.coupling_iterations} coupling iterations){before}"
         )
-    elif status == "failed":
-        out.message = f"failed: unsteady step at t = {1e3 * t_end:.3g} ms did not converge ({msg}){before}"
+    elif status == "budget":
+        so_far = _mean_so_far(run, opt)
+        if so_far is not None:
+            t0, out.Q, out.Q_rms = so_far
+            out.frequency = dominant_frequency(run.t, run.Q, t0, t_end)
+        out.unsteady, out.converged = True, False
+        out.message = (
+            f"not converged: the wall-time budget of {opt.wall_budget:g} s (numerics.unsteady_budget) was spent "
+            f"after {1e3 * t_end:.3g} ms of unsteady integration ({len(run.t)} steps){before}"
+        ) + _partial_mean(run, opt, lead="")
         out.message += _partial_mean(run, opt)
         out.converged = False
         junction._reset_membrane()
@@ -919,16 +941,28 @@ def integrate_unsteady(
     return out, run
 
 
-def _partial_mean(run: UnsteadyRun, opt: UnsteadyOptions) -> str:
-    """What a failed point had integrated, for its message: the time mean and rms of Q over the
-    last `window` after the ramp (or as much of it as there is), '' before the ramp's end."""
+def _mean_so_far(run: UnsteadyRun, opt: UnsteadyOptions) -> tuple[float, float, float] | None:
+    """``(t0, mean, rms)`` of Q over the last `window` after the ramp, or as much of it as there
+    is (from ``t0``, s), None before the ramp's end: what an integration stopped short of the
+    stopping rule had (a failed step, the wall-time budget)."""
     if len(run.t) < 2 or run.t[-1] <= opt.ramp:
-        return ""
+        return None
     t_end = run.t[-1]
-    w = min(opt.window, t_end - opt.ramp)
-    m, rms = time_mean(run.t, run.Q, t_end - w, t_end)
+    t0 = t_end - min(opt.window, t_end - opt.ramp)
+    m, rms = time_mean(run.t, run.Q, t0, t_end)
+    return t0, m, rms
+
+
+def _partial_mean(run: UnsteadyRun, opt: UnsteadyOptions, lead: str = "before it, ") -> str:
+    """What a point stopped short of the stopping rule had integrated, for its message: the time
+    mean and rms of Q of `_mean_so_far`, '' before the ramp's end."""
+    so_far = _mean_so_far(run, opt)
+    if so_far is None:
+        return ""
+    t0, m, rms = so_far
+    t_end = run.t[-1]
     return (
-        f"; before it, from {1e3 * (t_end - w):.3g} to {1e3 * t_end:.3g} ms, Q averaged {m:.6g} m^3/s "
+        f"; {lead}from {1e3 * t0:.3g} to {1e3 * t_end:.3g} ms, Q averaged {m:.6g} m^3/s "
         f"(rms {rms / abs(m):.1e} of it; not stationary by the stopping rule)"
     )
 

@@ -308,6 +308,22 @@ def test_unsteady_options_are_checked():
         us.UnsteadyOptions(quiet_window=0.0)
     with pytest.raises(Exception, match="quiet_floor"):
         us.UnsteadyOptions(quiet_floor=0.0)
+    with pytest.raises(Exception, match="wall_budget"):
+        us.UnsteadyOptions(wall_budget=-1.0)
+    with pytest.raises(InputError, match=r"numerics.unsteady_budget = -1 s: must be in \[0, 1e\+06\] s"):
+        paper_scene("conforming", unsteady_budget=-1.0)
+
+
+def test_the_unsteady_point_takes_its_wall_time_budget_from_the_scene(monkeypatch):
+    """`solve_unsteady` without options integrates with the scene's ``numerics.unsteady_budget``
+    (what a study file or a scene sets); given options are used as they are."""
+    seen = []
+    monkeypatch.setattr(us, "integrate_unsteady", lambda j, dp, steady, opt, *a, **k: (seen.append(opt), None))
+    j = types.SimpleNamespace(scene=paper_scene("conforming", fidelity="navier-stokes", unsteady_budget=1200.0))
+    us.solve_unsteady(j, 3e4)
+    us.solve_unsteady(j, 3e4, options=us.UnsteadyOptions(wall_budget=5.0))
+    assert [o.wall_budget for o in seen] == [1200.0, 5.0]
+    assert us.UnsteadyOptions().wall_budget == 0.0  # no limit unless asked
 
 
 def fake_junction(fluid: str, converged: bool):
@@ -640,3 +656,28 @@ def test_a_failed_points_message_keeps_the_time_mean_it_had_integrated():
     assert f"from 2 to 5 ms, Q averaged {m:.6g} m^3/s" in text and f"rms {rms / m:.1e}" in text
     assert abs(m / 2e-7 - 1) < 1e-3
     assert us._partial_mean(us.UnsteadyRun(t=list(t[:15]), Q=run.Q[:15]), opt) == ""
+
+
+@pytest.mark.fem
+def test_an_unsteady_point_stops_at_its_wall_time_budget_with_its_mean_so_far(monkeypatch):
+    """``UnsteadyOptions.wall_budget``: the integration stops after the step that spends it, not
+    converged and unsteady, its Q the time mean after the ramp so far (the steps past the ramp's
+    end), its message naming the budget and that mean. The clock is the module's: here it runs
+    1000 s a step (the progress callback advances it), so a budget of 1500 s stops the conforming
+    junction's 2 kPa point (level 0, from rest, ramp 1e-4 s) after its second step, where
+    without it the point would go on to t_max (50 steps)."""
+    clock = {"extra": 0.0}
+    real = us.time.perf_counter
+    monkeypatch.setattr(us, "time", types.SimpleNamespace(perf_counter=lambda: real() + clock["extra"]))
+    opt = us.UnsteadyOptions(ramp=1e-4, t_max=5e-3, wall_budget=1500.0)
+    j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
+    try:
+        r, run = us.integrate_unsteady(j, 2e3, None, opt, progress=lambda n, t, Q: clock.update(extra=1000.0 * n))
+    finally:
+        j.close()
+    assert run.status == "budget" and len(run.t) == 2 and run.t[-1] == pytest.approx(2e-4)
+    assert not r.converged and r.unsteady
+    m, rms = us.time_mean(run.t, run.Q, 1e-4, 2e-4)
+    assert r.Q == m and r.Q_rms == rms and math.isfinite(m) and m > 0
+    assert "wall-time budget of 1500 s (numerics.unsteady_budget) was spent after 0.2 ms" in r.message
+    assert f"Q averaged {m:.6g} m^3/s" in r.message
