@@ -4,15 +4,16 @@ beside the paper's reduced model."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 
 from ..core import units as U
 from ..core.errors import InputError, SolverError
-from ..core.params import LEVEL_META, MEMBRANE_MODELS, WALL_MODELS, check_value
+from ..core.params import LEVEL_META, MEMBRANE_MODELS, WALL_MODELS, Numerics, check_value
 from ..core.scene import load_scene
 from ..results.writer import check_output_path
-from .common import add_command, add_scene_argument, emit_json, progress_bar, scene_argument, table
+from .common import add_command, add_scene_argument, emit_json, progress_bar, quantity_type, scene_argument, table
 
 log = logging.getLogger(__name__)
 
@@ -20,6 +21,8 @@ FLUIDS = ("auto", "lubrication", "stokes", "navier-stokes")
 #: --constant: the names of `fsi_knot.analysis.compare.CONSTANTS` (a test keeps them the same; the
 #: parser does not import the analysis)
 CONSTANT_CHOICES = ("E", "tau", "prestress")
+#: --unsteady-budget: the range of `Numerics.unsteady_budget`
+BUDGET_META = next(f.metadata for f in dataclasses.fields(Numerics) if f.name == "unsteady_budget")
 
 
 def register(sub) -> None:
@@ -68,6 +71,14 @@ def register(sub) -> None:
         metavar="KNOT",
         help="numbered knots solved (default [12] [1234] [1342] [135642])",
     )
+    p.add_argument(
+        "--unsteady-budget",
+        type=quantity_type("--unsteady-budget", U.TIME, BUDGET_META),
+        default=None,
+        metavar="TIME",
+        help="wall time an unsteady point's integration may take (e.g. 20min; 0: no limit, default: the scenes' "
+        "numerics.unsteady_budget): past it the point is stored as not converged with its time mean so far",
+    )
     p.add_argument("--calibrate-only", action="store_true", help="only the target's knot: the calibration")
     p.add_argument("-o", "--output", default="results/experiments.h5", help="comparison file (HDF5)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
@@ -98,6 +109,10 @@ def cmd_compare(args) -> int:
     if any(Knot.parse(k).letters for k in knots):
         raise InputError("--knots: numbered knots only (the rectifier [AB] is always solved)")
     scenes = [load_scene(s) for s in (scene_argument(args) or "paper_conforming", args.rectifier)]
+    if args.unsteady_budget is not None:
+        scenes = [
+            s.replace(numerics=dataclasses.replace(s.numerics, unsteady_budget=args.unsteady_budget)) for s in scenes
+        ]
     if not Knot.parse(scenes[1].knot).letters:
         raise InputError(f"--rectifier {scenes[1].name}: its knot {scenes[1].knot} is not a letter knot ([AB])")
     points, transient = [], None

@@ -485,3 +485,31 @@ def test_a_killed_unsteady_point_continues_from_its_checkpoint(monkeypatch, tmp_
     assert pts[1]["wall_time"] == pytest.approx(601.0) and "resumed from a checkpoint" in pts[1]["message"]
     assert again.transient is None
     _FakeSolver.kill_at = None
+
+
+def test_the_unsteady_budget_option_reaches_both_scenes_and_is_checked(monkeypatch, tmp_path, capsys):
+    """``--unsteady-budget 20min``: both scenes (the numbered knots' and the rectifier's) are
+    solved with ``numerics.unsteady_budget`` = 1200 s; without it they keep their own (0: none);
+    a negative budget is one line naming the option and its range, exit 2, before any work."""
+    import fsi_knot.analysis.compare as C
+    from fsi_knot.cli import main
+
+    seen = []
+
+    def spy(scene, rectifier, *a, **k):
+        seen.append((scene.numerics.unsteady_budget, rectifier.numerics.unsteady_budget))
+        raise KeyboardInterrupt  # no work: the scenes are what this test looks at
+
+    monkeypatch.setattr(C, "compare_experiments", spy)
+    RUNG = ["--fidelity", "lubrication", "--membrane", "fvk", "--walls", "rigid", "--level", "0"]  # no auto probe
+    for extra, want in ((["--unsteady-budget", "20min"], (1200.0, 1200.0)), ([], (0.0, 0.0))):
+        seen.clear()
+        out = tmp_path / f"c{len(extra)}.h5"
+        argv = ["compare-experiments", *RUNG, "--no-progress", "-o", str(out), *extra]
+        with pytest.raises(KeyboardInterrupt):
+            main(argv)
+        assert seen == [want]
+    out = tmp_path / "bad.h5"
+    assert main(["compare-experiments", "--unsteady-budget", "-5min", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--unsteady-budget" in err[0] and "[0, 1e+06] s" in err[0] and not out.exists()
