@@ -187,6 +187,9 @@ class CoupledJunction:
         self._sign = 0.0  # flow direction of the last nonzero point (IQN history is per direction)
         self.fluid_solves = 0
         self.last_load = None  # transmural load (Function) of the last solved point
+        # the largest window load (Pa) an evaluation hands the membrane, None: any (the unsteady
+        # rung sets it, `UnsteadyOptions.load_limit`): a larger one fails the evaluation at once
+        self.max_load = None
         self.setup_time = time.perf_counter() - t0
         log.info(
             "%s junction, level %d: %d fluid dofs, %d membrane dofs, set up in %.1f s",
@@ -313,6 +316,13 @@ class CoupledJunction:
         net, flows = self.fluid.respond(self.network, dp)
         self.fluid_solves += 1
         q = self.fluid.load(net)
+        if self.max_load is not None:
+            q_max = self.comm.allreduce(float(np.max(np.abs(q.x.array), initial=0.0)), op=MPI.MAX)
+            if not q_max <= self.max_load:
+                raise MembraneSolverError(
+                    f"the window load reaches {q_max:.3g} Pa, beyond the {self.max_load:.3g} Pa allowed "
+                    "(an iterate far from the solution): not handed to the membrane"
+                )
         res = self.membrane.solve(self._material_load(q))
         free_petsc_garbage(MPI.COMM_SELF)  # the redundant membrane's (and footprints') temporaries
         if not res.converged:

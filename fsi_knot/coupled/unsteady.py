@@ -201,6 +201,15 @@ class UnsteadyOptions:
     # integration counts from its resume. Issue 36's budget for a level-0 point is 20 min; the
     # conforming 32 kPa point of the combined rung at level 0 needs about six times that
     wall_budget: float = 0.0
+    # a coupling iterate whose window load exceeds load_limit times the point's pressure (the
+    # larger of its start's and its own) fails its evaluation at once (`CoupledJunction.max_load`),
+    # instead of the membrane's continuation trying to reach it (0: no limit). Measured on the
+    # rectifier's -40 kPa point of the combined rung (level 0, 5 minutes from its checkpoint at
+    # 6 ms): 32 membrane solves converged in 1 continuation step and 2-4 Newton iterations (0.1 s),
+    # their loads at most 1.1 times |dp|; the 3 that failed had loads of 0.7-2.8e8 Pa (2000-7000
+    # times |dp|) and took 19-46 s and 510-1267 Newton iterations each: 97 % of the membrane's time.
+    # The accepted states of the conforming 32 kPa point peak at 7 times |dp| on the window's edge
+    load_limit: float = 100.0
 
     def __post_init__(self):
         if self.ramp < 0:
@@ -232,6 +241,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady time_tol = {self.time_tol!r}: must be > 0")
         if self.hold < 3:
             raise InputError(f"unsteady hold = {self.hold!r}: at least 3 steps")
+        if not self.load_limit >= 0:
+            raise InputError(f"unsteady load_limit = {self.load_limit!r}: must be >= 0")
         if not self.wall_budget >= 0:
             raise InputError(f"unsteady wall_budget = {self.wall_budget!r} s: must be >= 0")
         if not self.checkpoint_every >= 0:
@@ -714,6 +725,8 @@ def integrate_unsteady(
     center = junction._center
     try:
         junction.fluid = ufluid  # the junction's evaluation, on the time integrators
+        if opt.load_limit:
+            junction.max_load = opt.load_limit * max(abs(float(dp)), abs(run.start_dp))
         if opt.network_inertia:
             ufluid.use_inertia(junction.network, junction.geom.margin)
         _place(junction, x)
@@ -854,6 +867,7 @@ def integrate_unsteady(
         status = status or "t_max"
     finally:
         junction.fluid = steady_fluid
+        junction.max_load = None
         # the flow of the last step, on its geometry: where the next point's integration starts
         snapshot = None
         if fp is not None and junction.carries_flow and status in ("quiet", "stationary", "settled", "relaxed"):

@@ -18,6 +18,7 @@ import types
 import numpy as np
 import pytest
 from conftest import paper_scene
+from mpi4py import MPI
 
 from fsi_knot.core.errors import InputError
 from fsi_knot.coupled import unsteady as us
@@ -563,9 +564,55 @@ def test_the_step_after_a_retry():
     assert sizes[: keep.hold].max() == keep.dt / 4 and sizes.max() == pytest.approx(keep.dt_max)
 
 
+def test_an_iterate_whose_load_exceeds_the_limit_fails_before_the_membrane():
+    """`CoupledJunction.max_load` (the unsteady rung's `UnsteadyOptions.load_limit` times |dp|):
+    an evaluation whose window load exceeds it raises `MembraneSolverError` naming the load and
+    the limit, and the membrane is not asked (whose continuation took 19-46 s to fail at such
+    loads on the rectifier's -40 kPa point); at or below it, and with no limit, the membrane
+    solves as before."""
+    from fsi_knot.core.errors import MembraneSolverError
+
+    asked = []
+    q = types.SimpleNamespace(x=types.SimpleNamespace(array=np.array([3e4, -2.5e5, 1e3])))
+    fluid = types.SimpleNamespace(
+        set_deflection=lambda z, m: None, respond=lambda net, dp: ("net", {}), load=lambda net: q
+    )
+    membrane = types.SimpleNamespace(
+        solve=lambda load: (
+            asked.append(load),
+            types.SimpleNamespace(converged=False, start_residual=math.nan, load_fraction=0.5),
+        )[1],
+        law=types.SimpleNamespace(finite_kinematics=False),
+    )
+    j = types.SimpleNamespace(
+        walls=None,
+        zeta=types.SimpleNamespace(x=types.SimpleNamespace(array=np.zeros(3))),
+        fluid=fluid,
+        network=None,
+        fluid_solves=0,
+        membrane=membrane,
+        comm=MPI.COMM_WORLD,
+        _nz=3,
+        _material_load=lambda q: q,
+    )
+    for limit, reaches in ((2e5, False), (2.5e5, True), (None, True)):
+        asked.clear()
+        j.max_load = limit
+        with pytest.raises(MembraneSolverError) as exc:
+            CoupledJunction._evaluate(j, 4e4, np.zeros(3))
+        assert (asked == [q]) == reaches
+        if not reaches:
+            assert "reaches 2.5e+05 Pa, beyond the 2e+05 Pa allowed" in str(exc.value)
+        else:
+            assert "membrane Newton did not converge" in str(exc.value)
+    with pytest.raises(InputError, match="load_limit"):
+        us.UnsteadyOptions(load_limit=-1.0)
+
+
 @pytest.mark.fem
 def test_an_unsteady_point_keeps_one_contact_penalty_for_all_its_iterations():
-    """The unsteady rung sets the membrane's contact load scale to |dp|, as a steady point does: a
+    """The unsteady rung sets the membrane's contact load scale to |dp|, as a steady point does (and
+    the junction's load limit to `load_limit` |dp| while it integrates): a
     resumed point comes to it without a steady attempt, and with no scale the penalty followed
     each iterate's largest load (here the ramped one, 1e11 to 2e11 Pa/m over two steps; up to 20
     times |dp| at the conforming 32 kPa point's event), so the membrane's map changed between
@@ -573,11 +620,18 @@ def test_an_unsteady_point_keeps_one_contact_penalty_for_all_its_iterations():
     j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
     try:
         j.membrane.contact_load_scale = None  # a fresh junction's (no steady point solved)
-        ks = []
+        ks, limits = [], []
+
+        def seen(r):
+            ks.append(j.membrane.contact_stiffness)
+            limits.append(j.max_load)
+
         opt = us.UnsteadyOptions(t_max=2e-4, ramp=2e-4)
-        _, run = us.integrate_unsteady(j, 2e3, None, opt, callback=lambda r: ks.append(j.membrane.contact_stiffness))
+        _, run = us.integrate_unsteady(j, 2e3, None, opt, callback=seen)
         assert len(run.t) == 2 and len(ks) > 2
         assert j.membrane.contact_load_scale == 2e3 and max(ks) == min(ks) > 0
+        # the load limit holds for the integration's iterates, and only for them
+        assert set(limits) == {opt.load_limit * 2e3} and j.max_load is None
     finally:
         j.close()
 
