@@ -900,6 +900,8 @@ def integrate_unsteady(
             f"not converged: the wall-time budget of {opt.wall_budget:g} s (numerics.unsteady_budget) was spent "
             f"after {1e3 * t_end:.3g} ms of unsteady integration ({len(run.t)} steps){before}"
         ) + _partial_mean(run, opt, lead="")
+    elif status == "failed":
+        out.message = f"failed: unsteady step at t = {1e3 * t_end:.3g} ms did not converge ({msg}){before}"
         out.message += _partial_mean(run, opt)
         out.converged = False
         junction._reset_membrane()

@@ -734,4 +734,28 @@ def test_an_unsteady_point_stops_at_its_wall_time_budget_with_its_mean_so_far(mo
     m, rms = us.time_mean(run.t, run.Q, 1e-4, 2e-4)
     assert r.Q == m and r.Q_rms == rms and math.isfinite(m) and m > 0
     assert "wall-time budget of 1500 s (numerics.unsteady_budget) was spent after 0.2 ms" in r.message
-    assert f"Q averaged {m:.6g} m^3/s" in r.message
+    assert r.message.count(f"Q averaged {m:.6g} m^3/s") == 1
+
+
+@pytest.mark.fem
+def test_a_point_whose_first_step_fails_is_stored_as_failed_with_the_reason(monkeypatch):
+    """Every coupling attempt of the first step (and of its two halvings) raises a `SolverError`:
+    the point says ``failed`` with the step's time and the error's text, is neither converged nor
+    unsteady, carries no Q, and the membrane is reset (its state of the failed iterates is not the
+    next point's start). The conforming junction at 2 kPa, level 0, from rest."""
+    from fsi_knot.core.errors import SolverError
+
+    def fail(*a, **k):
+        raise SolverError("no iterate")
+
+    monkeypatch.setattr(us, "solve_fixed_point", fail)
+    reset = []
+    j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
+    monkeypatch.setattr(j, "_reset_membrane", lambda: reset.append(1))
+    try:
+        r, run = us.integrate_unsteady(j, 2e3, None, us.UnsteadyOptions(ramp=1e-4, t_max=5e-3))
+    finally:
+        j.close()
+    assert run.status == "failed" and run.t == []
+    assert r.message.startswith("failed: unsteady step at t = 0 ms did not converge (no iterate), from rest")
+    assert not r.converged and not r.unsteady and math.isnan(r.Q) and reset == [1]
