@@ -8,7 +8,6 @@ import functools
 import json
 import math
 import sys
-from dataclasses import fields
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -16,11 +15,11 @@ import numpy as np
 
 from ..core import units as U
 from ..core.errors import InputError
-from ..core.params import PressureSweep, check_value
+from ..core.params import PressureSweep, check_value, field_meta
 from ..results.writer import check_output_path
 
 #: the range of an applied pressure, from the one definition: a scene's ``[pressure]`` values
-PRESSURE_META = next(f.metadata for f in fields(PressureSweep) if f.name == "max")
+PRESSURE_META = field_meta(PressureSweep, "max")
 #: the range of a pressure amplitude (> 0, same upper bound)
 POSITIVE_PRESSURE_META = {**PRESSURE_META, "ge": None, "gt": 0.0}
 

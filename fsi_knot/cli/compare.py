@@ -10,7 +10,7 @@ import math
 
 from ..core import units as U
 from ..core.errors import InputError, SolverError
-from ..core.params import LEVEL_META, MEMBRANE_MODELS, WALL_MODELS, Numerics, check_value
+from ..core.params import LEVEL_META, MEMBRANE_MODELS, WALL_MODELS, Numerics, check_value, field_meta
 from ..core.scene import load_scene
 from ..results.writer import check_output_path
 from .common import add_command, add_scene_argument, emit_json, progress_bar, quantity_type, scene_argument, table
@@ -22,7 +22,7 @@ FLUIDS = ("auto", "lubrication", "stokes", "navier-stokes")
 #: parser does not import the analysis)
 CONSTANT_CHOICES = ("E", "tau", "prestress")
 #: --unsteady-budget: the range of `Numerics.unsteady_budget`
-BUDGET_META = next(f.metadata for f in dataclasses.fields(Numerics) if f.name == "unsteady_budget")
+BUDGET_META = field_meta(Numerics, "unsteady_budget")
 
 
 def register(sub) -> None:

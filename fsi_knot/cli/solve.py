@@ -17,6 +17,7 @@ from ..core.params import (
     STOKES_SOLVERS,
     WALL_MODELS,
     Numerics,
+    field_meta,
 )
 from ..core.scene import load_scene
 from ..results.writer import check_output_dir
@@ -24,7 +25,7 @@ from .common import add_command, add_scene_argument, emit_json, num, pressure_ty
 
 log = logging.getLogger(__name__)
 #: the range of ``--eps-gap``: the field's (`params.Numerics.eps_gap`)
-EPS_GAP_META = next(f.metadata for f in dataclasses.fields(Numerics) if f.name == "eps_gap")
+EPS_GAP_META = field_meta(Numerics, "eps_gap")
 KEYS = ("dp", "Q", "dp_m_mean", "zeta_max", "R_upper", "R_lower", "coupling_iterations", "converged", "wall_time")
 
 

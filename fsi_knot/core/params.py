@@ -43,6 +43,12 @@ def choice(default, options, doc: str = ""):
     return field(default=default, metadata=dict(choices=tuple(options), doc=doc))
 
 
+def field_meta(cls, name: str) -> dict:
+    """The metadata (range, dimension, doc) of the field ``name`` of the dataclass ``cls``: one
+    definition of an option's allowed values for the parsers that check it before any work."""
+    return next(f.metadata for f in fields(cls) if f.name == name)
+
+
 def range_text(meta: dict) -> str:
     """Human text of a field's allowed range, e.g. ``'(0, 0.01] m'``."""
     if "choices" in meta:

@@ -22,20 +22,16 @@ last iterate it evaluated is halved (`CouplingOptions.retreats`).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from ..core.errors import InputError, SolverError
-from ..core.params import Numerics, check_value
+from ..core.params import Numerics, check_value, field_meta
 
 _NUMERICS = Numerics()
 log = logging.getLogger(__name__)
-
-
-def _meta(name: str) -> dict:
-    return next(f.metadata for f in fields(Numerics) if f.name == name)
 
 
 @dataclass(frozen=True)
@@ -100,7 +96,7 @@ class CouplingOptions:
             ("omega", "omega"),
             ("reuse", "reuse"),
         ):
-            check_value(f"numerics.{key}", getattr(self, name), _meta(key))
+            check_value(f"numerics.{key}", getattr(self, name), field_meta(Numerics, key))
         if self.filter_kind not in ("max", "column"):
             raise InputError(f"coupling filter_kind = {self.filter_kind!r}: must be 'max' or 'column'")
         if not (isinstance(self.retreats, int) and self.retreats >= 0):
