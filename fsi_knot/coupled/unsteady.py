@@ -35,7 +35,9 @@ the coupled junction in time at the applied pressure ``dp``:
   below a tenth of the coupling residual, and solves the membrane for the window load. A step
   has converged when the deflection has (`UnsteadyOptions.tol`) and both channels' step
   residuals are at their tolerance. A step that does not converge is taken
-  again with half the step (`halvings`), else the point fails.
+  again with half the step (`halvings`); a step that no halving gets through rewinds the
+  integration to a state kept 1-2 ms before and goes on from there with shorter steps
+  (`rewinds`), else the point fails.
 * **Steps**: `UnsteadyOptions.dt`, doubled up to `dt_max` while the estimated local error of Q
   (`step_error`, Milne's device) stays below `time_tol`/8 and halved back above `time_tol`
   (`next_step`; docs/models/unsteady.md, "Step size").
@@ -161,6 +163,16 @@ class UnsteadyOptions:
     # 2.6 ms in 26 steps, none retried, 346 iterations, against 31 steps, 10 retried, 692
     restart_growth: float = 2.0
     halvings: int = 2  # a failed step is retried with half the step, at most this many times
+    # a step that no halving gets through rewinds the integration to the older of its last two
+    # marks (its whole state, kept after the first step and then every `rewind_every` of simulated
+    # time: 1-2 `rewind_every` before the failure), and from there the steps are dt/2 per rewind so
+    # far until `rewind_every` past the failure, at most `rewinds` times a point (0: the point fails
+    # at that step). Where this happens the flow is irregular: another path of steps through the
+    # event is another sample of the same statistically stationary flow, and the record stays one
+    # trajectory (the mark's series, then the new steps). Measured: docs/models/unsteady.md,
+    # "Rewinding past a failed step"
+    rewinds: int = 2
+    rewind_every: float = 1e-3
     # a step of dt that converged only shorter: keep the shorter step (True) or go back to dt at
     # the next step (`after_retry`); off until measured on the points the default got through
     keep_short: bool = False
@@ -228,6 +240,7 @@ class UnsteadyOptions:
             "probe_window",
             "probe_every",
             "relax_tol",
+            "rewind_every",
         ):
             if not getattr(self, name) > 0:
                 raise InputError(f"unsteady {name} = {getattr(self, name)!r}: must be > 0")
@@ -247,6 +260,8 @@ class UnsteadyOptions:
             raise InputError(f"unsteady wall_budget = {self.wall_budget!r} s: must be >= 0")
         if not self.checkpoint_every >= 0:
             raise InputError(f"unsteady checkpoint_every = {self.checkpoint_every!r} s: must be >= 0")
+        if not (isinstance(self.rewinds, int) and self.rewinds >= 0):
+            raise InputError(f"unsteady rewinds = {self.rewinds!r}: an integer >= 0")
         if not 2 <= self.batches <= 20:
             raise InputError(f"unsteady batches = {self.batches!r}: must be in [2, 20]")
 
@@ -743,16 +758,26 @@ def integrate_unsteady(
         # 6e-6 s by 1.3 ms, before the walls' and the penalty's mending)
         dt_now, since, dt_cap = opt.dt, 0, opt.dt_max
         next_log = 1e-3
+        # rewinds: the marks (the last two states kept, `snapshot`), the time of the next one, the
+        # rewinds taken, and the time until which the steps after a rewind are held short
+        marks, next_mark, rewinds, held, held_cap = [], 0.0, 0, 0.0, dt_cap
+
+        def put_back(state) -> tuple:
+            """The objects back at the checkpoint or mark ``state``: ``(run, zetas, recent, loop)``."""
+            ufluid.unpack(_part(state, "fluid/"))
+            junction.membrane.restore(_unpack_membrane(_part(state, "membrane/")))
+            accelerator.restore(_part(state, "accelerator/"))
+            series = _unpack_run(state, run.start_dp)
+            back = list(zip(np.asarray(state["zetas/t"]).tolist(), np.asarray(state["zetas/x"])))
+            window = list(zip(np.asarray(state["recent/t"]).tolist(), np.asarray(state["recent/x"])))
+            loop = {k: float(state["loop/" + k]) if "loop/" + k in state else _LOOP_DEFAULTS[k] for k in _LOOP}
+            return series, back, window, loop
+
         if resume is not None:
-            ufluid.unpack(_part(resume, "fluid/"))
-            junction.membrane.restore(_unpack_membrane(_part(resume, "membrane/")))
-            accelerator.restore(_part(resume, "accelerator/"))
-            run = _unpack_run(resume, run.start_dp)
-            zetas = list(zip(resume["zetas/t"].tolist(), np.asarray(resume["zetas/x"])))
-            recent = list(zip(resume["recent/t"].tolist(), np.asarray(resume["recent/x"])))
-            loop = {k: float(resume["loop/" + k]) for k in _LOOP}
+            run, zetas, recent, loop = put_back(resume)
             dt_now, dt_cap, next_log, last_probe, wait = (loop[k] for k in _LOOP[:5])
-            since, its_total = int(loop["since"]), int(loop["its_total"])
+            since, its_total, rewinds = int(loop["since"]), int(loop["its_total"]), int(loop["rewinds"])
+            next_mark, held, held_cap = loop["next_mark"], loop["held"], loop["held_cap"]
             log.info(
                 "unsteady dp = %g Pa: resumed at t = %.4g ms (%d steps) from a checkpoint",
                 dp,
@@ -762,7 +787,8 @@ def integrate_unsteady(
         last_save = time.perf_counter()
 
         def snapshot() -> dict:
-            loop = dict(zip(_LOOP, (dt_now, dt_cap, next_log, last_probe, wait, since, its_total)))
+            loop = dict(zip(_LOOP, (dt_now, dt_cap, next_log, last_probe, wait, since, its_total, rewinds, next_mark)))
+            loop["held"], loop["held_cap"] = held, held_cap
             return {
                 "dp": np.array(float(dp)),
                 "start_dp": np.array(run.start_dp),
@@ -807,8 +833,35 @@ def integrate_unsteady(
                 t_now = 1e3 * ufluid.channels["upper"].t
                 log.info("unsteady dp = %g Pa: step at t = %.4g ms retried with dt = %.3g s (%s)", dp, t_now, h, msg)
             else:
-                status = "failed"
-                break
+                if rewinds >= opt.rewinds or not marks:
+                    status = "failed"
+                    break
+                # rewind: back to the older mark, and shorter steps from there until past the failure
+                t_fail = ufluid.channels["upper"].t
+                mark, marks = marks[0], marks[:1]
+                rewinds += 1
+                _place(junction, np.asarray(mark["zetas/x"][0], float))
+                run, zetas, recent, loop = put_back(mark)
+                next_log, last_probe, wait = loop["next_log"], loop["last_probe"], loop["wait"]
+                next_mark = loop["next_mark"]
+                accelerator = make_accelerator(copt)
+                held_cap = loop["held_cap"] if loop["held"] else loop["dt_cap"]  # (a mark taken in a hold)
+                held = t_fail + opt.rewind_every
+                dt_now = dt_cap = opt.dt * 0.5**rewinds
+                since = 0
+                log.info(
+                    "unsteady dp = %g Pa: no halving of the step at t = %.4g ms converged (%s); rewound to %.4g ms, "
+                    "steps of %.3g s to %.4g ms (rewind %d of at most %d)",
+                    dp,
+                    1e3 * t_fail,
+                    msg,
+                    1e3 * ufluid.channels["upper"].t,
+                    dt_now,
+                    1e3 * held,
+                    rewinds,
+                    opt.rewinds,
+                )
+                continue
             if h < planned * (1 - 1e-9):
                 dt_now, since, dt_cap = after_retry(planned, h, dt_now, since, dt_cap, opt)
                 if dt_now < planned * (1 - 1e-9):
@@ -845,6 +898,16 @@ def integrate_unsteady(
                 # the secants of steps of another size describe another map (the fluid's added
                 # mass goes with 1/dt)
                 accelerator = make_accelerator(copt)
+            if held and t >= held - 1e-9 * opt.dt:  # past the failure a rewind went back from
+                held, dt_cap = 0.0, held_cap if held_cap > 0 else opt.dt_max
+                if dt_now < opt.dt:
+                    log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms after a rewind", dp, dt_now,
+                             opt.dt, 1e3 * t)  # fmt: skip
+                    dt_now, since = opt.dt, 0
+                    accelerator = make_accelerator(copt)
+            if rewinds < opt.rewinds and t >= next_mark - 1e-9 * opt.dt:
+                next_mark = t + opt.rewind_every
+                marks = (marks + [{k: np.array(v, copy=True) for k, v in snapshot().items()}])[-2:]
             status = _stop(run, opt)
             if status:
                 break
@@ -944,6 +1007,8 @@ def integrate_unsteady(
             f"from {opt.batches} batch means; mean_tol {opt.mean_tol:g}), rms {out.Q_rms / abs(out.Q):.2e} of it, "
             f"dominant frequency {out.frequency:.4g} Hz, after {1e3 * t_end:.3g} ms{before}"
         )
+    if rewinds:
+        out.message += f"; {rewinds} rewind(s) past a step no halving got through (UnsteadyOptions.rewinds)"
     if status == "steady":
         pass  # the steady solve recorded its point for the predictor
     elif out.converged:  # the predictor of later points: the averaging window's mean deflection
@@ -984,7 +1049,21 @@ def _partial_mean(run: UnsteadyRun, opt: UnsteadyOptions, lead: str = "before it
 
 
 #: the step controller's and the probe's state in a checkpoint (`integrate_unsteady`'s ``save``)
-_LOOP = ("dt_now", "dt_cap", "next_log", "last_probe", "wait", "since", "its_total")
+_LOOP = (
+    "dt_now",
+    "dt_cap",
+    "next_log",
+    "last_probe",
+    "wait",
+    "since",
+    "its_total",
+    "rewinds",
+    "next_mark",
+    "held",
+    "held_cap",
+)
+#: the loop's state in a checkpoint written before it had these (`integrate_unsteady`'s resume)
+_LOOP_DEFAULTS = {"rewinds": 0.0, "next_mark": 0.0, "held": 0.0, "held_cap": 0.0}
 #: the series of `UnsteadyRun` in a checkpoint
 _RUN_SERIES = ("t", "Q", "zeta_center", "coupling_iterations", "jacobians")
 

@@ -759,3 +759,57 @@ def test_a_point_whose_first_step_fails_is_stored_as_failed_with_the_reason(monk
     assert run.status == "failed" and run.t == []
     assert r.message.startswith("failed: unsteady step at t = 0 ms did not converge (no iterate), from rest")
     assert not r.converged and not r.unsteady and math.isnan(r.Q) and reset == [1]
+
+
+@pytest.mark.fem
+def test_a_step_that_no_halving_gets_through_rewinds_to_a_mark_and_goes_on(monkeypatch):
+    """``UnsteadyOptions.rewinds``: the third step (from 0.2 ms) fails at 1e-4 s and at both
+    halvings; the integration goes back to the older of its two marks (kept every 0.1 ms: at 0.1
+    and 0.2 ms, so 0.1 ms), takes steps of 5e-5 s to 0.1 ms past the failure (0.3 ms), then
+    1e-4 s again, and ends at t_max with one trajectory: times increasing, the first step's Q as
+    before, and the message counting the rewind. With ``rewinds=0`` the same failure fails the
+    point. The conforming junction at 2 kPa, level 0, from rest."""
+    from fsi_knot.core.errors import SolverError
+
+    real = us.solve_fixed_point
+    state = {"steps": 0, "failed": 0}
+
+    def flaky(*a, **k):
+        if state["steps"] == 2 and state["failed"] < 3:
+            state["failed"] += 1
+            raise SolverError("no iterate")
+        return real(*a, **k)
+
+    def progress(n, t, Q):
+        state["steps"] = n
+
+    monkeypatch.setattr(us, "solve_fixed_point", flaky)
+    opt = us.UnsteadyOptions(ramp=1e-4, t_max=5e-4, rewind_every=1e-4, settle_steps=50)
+    j = CoupledJunction(paper_scene("conforming", fidelity="navier-stokes", level=0))
+    try:
+        r0, run0 = us.integrate_unsteady(j, 2e3, None, dataclasses.replace(opt, rewinds=0), progress=progress)
+        state.update(steps=0, failed=0)
+        r, run = us.integrate_unsteady(j, 2e3, None, opt, progress=progress)
+    finally:
+        j.close()
+    assert state["failed"] == 3 and run0.status == "failed" and not r0.converged
+    assert r0.message.startswith("failed: unsteady step at t = 0.2 ms did not converge (no iterate)")
+    assert "rewind" not in r0.message
+    t = np.asarray(run.t)
+    steps = np.diff(np.r_[0.0, t])
+    assert run.status == "t_max" and t[-1] == pytest.approx(5e-4) and np.all(steps > 0)
+    assert run.Q[0] == pytest.approx(run0.Q[0], rel=1e-9)
+    np.testing.assert_allclose(t, [1e-4, 1.5e-4, 2e-4, 2.5e-4, 3e-4, 4e-4, 5e-4])
+    assert "1 rewind(s) past a step no halving got through" in r.message and math.isfinite(r.Q)
+
+
+def test_rewind_options_are_checked():
+    """A negative or fractional count of rewinds and a non-positive spacing of marks are refused,
+    naming the field; 0 rewinds is allowed (the point fails at its first step that no halving gets
+    through)."""
+    for bad in (-1, 1.5):
+        with pytest.raises(InputError, match=r"unsteady rewinds = .*: an integer >= 0"):
+            us.UnsteadyOptions(rewinds=bad)
+    with pytest.raises(InputError, match="unsteady rewind_every = 0"):
+        us.UnsteadyOptions(rewind_every=0.0)
+    assert us.UnsteadyOptions(rewinds=0).rewinds == 0
