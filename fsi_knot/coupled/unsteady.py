@@ -777,7 +777,7 @@ def integrate_unsteady(
             run, zetas, recent, loop = put_back(resume)
             dt_now, dt_cap, next_log, last_probe, wait = (loop[k] for k in _LOOP[:5])
             since, its_total, rewinds = int(loop["since"]), int(loop["its_total"]), int(loop["rewinds"])
-            next_mark, held, held_cap = loop["next_mark"], loop["held"], loop["held_cap"]
+            held, held_cap = loop["held"], loop["held_cap"]  # (the marks are not kept: one at the next step)
             log.info(
                 "unsteady dp = %g Pa: resumed at t = %.4g ms (%d steps) from a checkpoint",
                 dp,
