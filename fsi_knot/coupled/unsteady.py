@@ -787,8 +787,8 @@ def integrate_unsteady(
         last_save = time.perf_counter()
 
         def snapshot() -> dict:
-            loop = dict(zip(_LOOP, (dt_now, dt_cap, next_log, last_probe, wait, since, its_total, rewinds, next_mark)))
-            loop["held"], loop["held_cap"] = held, held_cap
+            state = (dt_now, dt_cap, next_log, last_probe, wait, since, its_total, rewinds, next_mark, held, held_cap)
+            loop = dict(zip(_LOOP, state, strict=True))
             return {
                 "dp": np.array(float(dp)),
                 "start_dp": np.array(run.start_dp),
@@ -899,7 +899,7 @@ def integrate_unsteady(
                 # mass goes with 1/dt)
                 accelerator = make_accelerator(copt)
             if held and t >= held - 1e-9 * opt.dt:  # past the failure a rewind went back from
-                held, dt_cap = 0.0, held_cap if held_cap > 0 else opt.dt_max
+                held, dt_cap = 0.0, held_cap
                 if dt_now < opt.dt:
                     log.info("unsteady dp = %g Pa: step %.3g -> %.3g s at t = %.4g ms after a rewind", dp, dt_now,
                              opt.dt, 1e3 * t)  # fmt: skip
